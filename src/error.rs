@@ -1,0 +1,156 @@
+//! The crate's single error type.
+//!
+//! Misuse and bad input (malformed files, unknown links, wrong dimensions,
+//! non-finite states) are reported as [`Error`] values carrying the offending
+//! name and, where there is a finite set of valid choices, the alternatives.
+//! Nothing in the library panics on user input.
+
+use std::path::PathBuf;
+
+/// Result alias used throughout tandem.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// Everything that can go wrong when building or evaluating a model.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A file could not be read.
+    #[error("cannot read '{}': {source}", path.display())]
+    Io {
+        /// The file that was being read.
+        path: PathBuf,
+        /// The underlying I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+
+    /// A robot or scenario file is not valid TOML or does not match the schema
+    /// (unknown keys, missing keys, wrong types).
+    #[error("invalid file '{}': {message}", path.display())]
+    Parse {
+        /// The file (or a pseudo-path such as `<builtin:pmm2r>`).
+        path: PathBuf,
+        /// The parser's message, with line and column.
+        message: String,
+    },
+
+    /// A URDF document could not be parsed.
+    #[error("invalid URDF '{}': {message}", path.display())]
+    Urdf {
+        /// The URDF file.
+        path: PathBuf,
+        /// What the URDF parser reported.
+        message: String,
+    },
+
+    /// A named link (frame) does not exist.
+    #[error("link '{name}' not found; available links: {}", available.join(", "))]
+    FrameNotFound {
+        /// The requested link name.
+        name: String,
+        /// All link names of the model.
+        available: Vec<String>,
+    },
+
+    /// The end-effector link is not a descendant of the base link.
+    #[error("no kinematic chain from '{base}' to '{ee}': {reason}")]
+    NoChain {
+        /// Base link name.
+        base: String,
+        /// End-effector link name.
+        ee: String,
+        /// Why the chain could not be built.
+        reason: String,
+    },
+
+    /// A joint of a kind that a serial velocity-level model cannot represent
+    /// (floating, planar, spherical) lies in the chain.
+    #[error(
+        "joint '{joint}' of type {kind} in the chain is not supported (only revolute, continuous, prismatic and fixed joints are)"
+    )]
+    UnsupportedJoint {
+        /// Joint name.
+        joint: String,
+        /// The URDF joint type.
+        kind: String,
+    },
+
+    /// A mimic joint lies in the chain; its coordinate would not be independent.
+    #[error(
+        "joint '{joint}' in the chain mimics '{mimics}'; mimic joints inside the controlled chain are not supported"
+    )]
+    MimicJoint {
+        /// The mimic joint.
+        joint: String,
+        /// The joint it follows.
+        mimics: String,
+    },
+
+    /// A vector or matrix has the wrong length or shape.
+    #[error("{what}: expected length {expected}, got {got}")]
+    DimensionMismatch {
+        /// What was being checked, e.g. "configuration q".
+        what: String,
+        /// The required length.
+        expected: usize,
+        /// The length that was given.
+        got: usize,
+    },
+
+    /// A value that must be finite is NaN or infinite.
+    #[error("{what}: component {index} is not finite ({value})")]
+    NonFinite {
+        /// What was being checked.
+        what: String,
+        /// Index of the first offending component.
+        index: usize,
+        /// The offending value.
+        value: f64,
+    },
+
+    /// A model or controller parameter is out of its valid range.
+    #[error("invalid parameter '{name}': {reason}")]
+    InvalidParameter {
+        /// Parameter name, as in the files.
+        name: String,
+        /// What is wrong and what is expected.
+        reason: String,
+    },
+
+    /// A steering configuration at which the platform's Σ(β_s) loses rank
+    /// (SPEC §3.4, type (1,2) with both wheels rolling along y').
+    #[error("degenerate steering configuration β_s = {beta:?}: Σ(β_s) loses rank")]
+    DegenerateSteering {
+        /// The offending steering angles, in rad.
+        beta: Vec<f64>,
+    },
+}
+
+impl Error {
+    /// Shorthand for [`Error::InvalidParameter`].
+    pub(crate) fn param(name: impl Into<String>, reason: impl Into<String>) -> Self {
+        Error::InvalidParameter {
+            name: name.into(),
+            reason: reason.into(),
+        }
+    }
+}
+
+/// Checks that `values` has length `expected` and only finite components.
+pub(crate) fn check_vector(what: &str, values: &[f64], expected: usize) -> Result<()> {
+    if values.len() != expected {
+        return Err(Error::DimensionMismatch {
+            what: what.to_string(),
+            expected,
+            got: values.len(),
+        });
+    }
+    if let Some((index, &value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(Error::NonFinite {
+            what: what.to_string(),
+            index,
+            value,
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,29 @@
+#![doc = include_str!("../README.md")]
+#![warn(missing_docs)]
+//!
+//! # Crate layout
+//!
+//! * [`model`]: [`SerialArm`] (MDH and URDF), [`Platform`] (Campion classes),
+//!   [`MobileManipulator`] (platform + mount + arm; layouts of q, η, u);
+//! * [`kinematics`]: the per-cycle [`Kinematics`] workspace — frames, EE pose,
+//!   the whole-system Jacobian J̄, its derivatives and point Jacobians;
+//! * [`manipulability`]: w, w_a, w·w_a and their analytic gradients;
+//! * [`robot_file`]: the TOML robot-file format and the built-in robots;
+//! * [`math`]: rigid-body helpers; [`error`]: the [`Error`] type.
+
+pub mod error;
+pub mod kinematics;
+pub mod manipulability;
+pub mod math;
+pub mod model;
+pub mod robot_file;
+
+pub use error::{Error, Result};
+pub use kinematics::{Body, Kinematics, TaskRows};
+pub use manipulability::Measure;
+pub use math::Transform;
+pub use model::{
+    ChainLink, Joint, JointKind, JointLimits, MdhRow, MobileManipulator, Platform, PlatformGeometry, PlatformLimits,
+    SerialArm, Wheel, WheelKind,
+};
+pub use robot_file::{BUILTIN_ROBOTS, load_robot};

@@ -1,0 +1,245 @@
+//! The `tandem` command-line tool: a thin layer over the library.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use serde_json::json;
+use tandem::{Kinematics, Measure, MobileManipulator, TaskRows, WheelKind, load_robot};
+
+/// Kinematic whole-body control of wheeled mobile manipulators.
+///
+/// With no subcommand, inspects the built-in default robot (pmm2r, the
+/// paper's unicycle + planar 2R arm).
+#[derive(Parser)]
+#[command(name = "tandem", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print a robot's platform class (δ_m, δ_s), dimensions, joints with
+    /// limits and EE link.
+    Inspect {
+        /// Robot file (TOML), or the name of a built-in robot
+        /// (pmm2r, frankie, omni_panda, car_panda).
+        robot: String,
+    },
+    /// Evaluate the kinematics at one configuration and print one JSON object:
+    /// q, ee_position [m], ee_rotation (3×3, rows), jacobian (6 rows of Δm:
+    /// linear velocity rows first, world axes, columns in η order) and
+    /// manipulability (w for the position rows, the pose rows and more).
+    Kinematics {
+        /// Robot file (TOML), or the name of a built-in robot.
+        robot: String,
+        /// Configuration q as comma-separated numbers in the layout
+        /// (x, y, θ, β_s…, q_a…) — see `tandem inspect`. Example:
+        /// --q 0,0,0,0.785398,1.570796
+        #[arg(long, allow_hyphen_values = true, value_delimiter = ',', required = true)]
+        q: Vec<String>,
+    },
+    /// List the built-in robots.
+    Robots,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        None => {
+            println!("tandem: no subcommand given; inspecting the built-in default robot 'pmm2r'.");
+            println!("(run `tandem --help` for the commands)\n");
+            inspect("pmm2r")
+        }
+        Some(Command::Inspect { robot }) => inspect(&robot),
+        Some(Command::Kinematics { robot, q }) => kinematics(&robot, &q),
+        Some(Command::Robots) => {
+            for (name, text) in tandem::BUILTIN_ROBOTS {
+                let desc = text
+                    .lines()
+                    .find_map(|l| l.strip_prefix("description = "))
+                    .unwrap_or("\"\"")
+                    .trim_matches('"');
+                println!("{name:12} {desc}");
+            }
+            Ok(())
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn fmt_bound(v: f64) -> String {
+    if v.is_infinite() {
+        if v > 0.0 { "inf".into() } else { "-inf".into() }
+    } else {
+        format!("{v:.4}")
+    }
+}
+
+fn inspect(robot: &str) -> Result<(), Box<dyn std::error::Error>> {
+    let r = load_robot(robot)?;
+    print!("{}", describe(&r));
+    Ok(())
+}
+
+fn describe(r: &MobileManipulator) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let p = r.platform();
+    let _ = writeln!(s, "robot: {}", r.name());
+    let _ = writeln!(
+        s,
+        "platform: {}  (δ_m = {}, δ_s = {})",
+        p.class_name(),
+        p.mobility(),
+        p.steerability()
+    );
+    for w in p.wheels() {
+        let kind = match w.kind {
+            WheelKind::Fixed => "fixed".to_string(),
+            WheelKind::Steerable { index } => format!("steerable (β_s[{index}])"),
+            WheelKind::Swedish { gamma } => format!("swedish (γ = {gamma:.4} rad)"),
+        };
+        let _ = writeln!(
+            s,
+            "  wheel {:12} {:24} at ({:.4}, {:.4}) m, β = {:.4} rad, r = {:.4} m",
+            w.name, kind, w.position.x, w.position.y, w.beta, w.radius
+        );
+    }
+    let l = p.limits();
+    for (i, name) in p.eta_names().iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "  η_p[{i}] {name:8} ∈ [{}, {}]",
+            fmt_bound(l.velocity_min[i]),
+            fmt_bound(l.velocity_max[i])
+        );
+    }
+    if l.wheel_speed_max.is_finite() {
+        let _ = writeln!(s, "  wheel speed |φ̇| ≤ {} rad/s", l.wheel_speed_max);
+    }
+    for i in 0..p.steerability() {
+        let _ = writeln!(
+            s,
+            "  steering β_{} ∈ [{}, {}] rad, |β̇| ≤ {} rad/s",
+            i + 1,
+            fmt_bound(l.steering_min[i]),
+            fmt_bound(l.steering_max[i]),
+            fmt_bound(l.steering_rate_max[i])
+        );
+    }
+    let m = r.mount();
+    let (roll, pitch, yaw) = m.rotation.euler_angles();
+    let t = m.translation.vector;
+    let _ = writeln!(
+        s,
+        "mount: xyz = ({:.4}, {:.4}, {:.4}) m, rpy = ({roll:.4}, {pitch:.4}, {yaw:.4}) rad",
+        t.x, t.y, t.z
+    );
+    let a = r.arm();
+    let _ = writeln!(
+        s,
+        "arm: {} joints, base link '{}', EE link '{}'",
+        a.dof(),
+        a.base_link(),
+        a.ee_link()
+    );
+    let _ = writeln!(
+        s,
+        "  {:>2}  {:18} {:9} {:>9} {:>9} {:>9}",
+        "#", "joint", "kind", "q_min", "q_max", "qd_max"
+    );
+    for (i, j) in a.joints().iter().enumerate() {
+        let kind = match j.kind {
+            tandem::JointKind::Revolute => "revolute",
+            tandem::JointKind::Prismatic => "prismatic",
+        };
+        let _ = writeln!(
+            s,
+            "  {:>2}  {:18} {:9} {:>9} {:>9} {:>9}",
+            i + 1,
+            j.name,
+            kind,
+            fmt_bound(j.limits.min),
+            fmt_bound(j.limits.max),
+            fmt_bound(j.limits.velocity)
+        );
+    }
+    let _ = writeln!(s, "dimensions: nq = {}, Δm = {}, ΔM = {}", r.nq(), r.n_eta(), r.n_u());
+    let _ = writeln!(s, "  q = ({})", r.q_names().join(", "));
+    let _ = writeln!(s, "  η = ({})", r.eta_names().join(", "));
+    s
+}
+
+fn kinematics(robot: &str, q_text: &[String]) -> Result<(), Box<dyn std::error::Error>> {
+    let r = load_robot(robot)?;
+    let q = q_text
+        .iter()
+        .enumerate()
+        .map(|(i, t)| {
+            t.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("--q: component {i} ('{t}') is not a number"))
+        })
+        .collect::<Result<Vec<f64>, _>>()?;
+    if q.len() != r.nq() {
+        return Err(format!(
+            "--q has {} values but robot '{}' needs nq = {}: ({})",
+            q.len(),
+            r.name(),
+            r.nq(),
+            r.q_names().join(", ")
+        )
+        .into());
+    }
+    let mut k = Kinematics::new(&r);
+    k.update(&q)?;
+    let ee = *k.ee_pose();
+    let rot = ee.rotation.matrix();
+    let jac = k.jacobian().clone();
+    let jacobian: Vec<Vec<f64>> = (0..6).map(|i| jac.row(i).iter().copied().collect()).collect();
+    let mut grad = vec![0.0; r.nq()];
+    let mut measures = serde_json::Map::new();
+    for rows in [
+        TaskRows::Position,
+        TaskRows::Pose,
+        TaskRows::Planar,
+        TaskRows::PlanarPosition,
+    ] {
+        measures.insert(rows.name().into(), json!(k.manipulability(rows)));
+    }
+    for rows in [TaskRows::Position, TaskRows::Pose, TaskRows::PlanarPosition] {
+        measures.insert(format!("arm_{}", rows.name()), json!(k.arm_manipulability(rows)));
+    }
+    // ∇_q w for each row selection (zero where w = 0, e.g. the position rows
+    // of a planar robot, whose vz row vanishes).
+    let mut gradients = serde_json::Map::new();
+    for rows in [
+        TaskRows::Position,
+        TaskRows::Pose,
+        TaskRows::Planar,
+        TaskRows::PlanarPosition,
+    ] {
+        k.manipulability_gradient_into(Measure::Whole, rows, &mut grad)?;
+        gradients.insert(rows.name().into(), json!(grad));
+    }
+    measures.insert("gradient".into(), json!(gradients));
+    let out = json!({
+        "robot": r.name(),
+        "q": q,
+        "q_names": r.q_names(),
+        "eta_names": r.eta_names(),
+        "ee_position": [ee.translation.x, ee.translation.y, ee.translation.z],
+        "ee_rotation": (0..3).map(|i| (0..3).map(|j| rot[(i, j)]).collect::<Vec<_>>()).collect::<Vec<_>>(),
+        "jacobian": jacobian,
+        "manipulability": measures,
+    });
+    println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(())
+}

@@ -1,0 +1,10 @@
+//! Robot models: serial arms, wheeled platforms, and their assembly.
+
+mod arm;
+mod platform;
+mod robot;
+mod urdf;
+
+pub use arm::{ChainLink, Joint, JointKind, JointLimits, MdhRow, SerialArm};
+pub use platform::{Platform, PlatformGeometry, PlatformLimits, Wheel, WheelKind};
+pub use robot::MobileManipulator;

@@ -1,0 +1,455 @@
+//! Robot files (TOML) and built-in robots.
+//!
+//! ```toml
+//! name = "pmm2r"
+//!
+//! [platform]                 # type = fixed | omni | unicycle | steered | car | double_steered
+//! type = "unicycle"
+//! wheel_radius = 0.1         # m
+//! half_track = 0.2           # m
+//! [platform.limits]          # all optional
+//! velocity_max = [0.5, 1.0]  # bounds on η_p, here (v [m/s], ω [rad/s])
+//! velocity_min = [-0.5, -1.0]  # default: −velocity_max
+//! wheel_speed_max = 10.0     # rad/s
+//!
+//! [mount]                    # arm base in the platform frame: Trans(xyz)·Rot(rpy)
+//! xyz = [0.2, 0.0, 0.0]
+//! rpy = [0.0, 0.0, 0.0]
+//!
+//! [arm]                      # either mdh = [...] or urdf = "..." + base_link + ee_link
+//! tool = { xyz = [0.5, 0.0, 0.0] }
+//! mdh = [
+//!   { sigma = 0, alpha = 0.0, d = 0.0, theta = 0.0, r = 0.0, q_min = -3.1416, q_max = 3.1416, qd_max = 1.5 },
+//!   { sigma = 0, alpha = 0.0, d = 0.5, theta = 0.0, r = 0.0 },
+//! ]
+//! ```
+//!
+//! Every table rejects unknown keys. A URDF path is resolved relative to the
+//! robot file's folder.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::error::{Error, Result};
+use crate::math::{Transform, transform_from_xyz_rpy};
+use crate::model::{
+    JointKind, JointLimits, MdhRow, MobileManipulator, Platform, PlatformGeometry, PlatformLimits, SerialArm,
+};
+
+/// The top level of a robot file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotFile {
+    /// Robot name (defaults to the file stem).
+    pub name: Option<String>,
+    /// Free-form description.
+    pub description: Option<String>,
+    /// The `[platform]` table.
+    pub platform: PlatformSpec,
+    /// The `[mount]` table (identity when absent).
+    #[serde(default)]
+    pub mount: PoseSpec,
+    /// The `[arm]` table.
+    pub arm: ArmSpec,
+}
+
+/// A constant transform `Trans(xyz)·Rot(rpy)`, rpy in rad with
+/// `R = Rz(yaw)·Ry(pitch)·Rx(roll)` (URDF convention).
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseSpec {
+    /// Translation, in m.
+    #[serde(default)]
+    pub xyz: [f64; 3],
+    /// Roll, pitch, yaw, in rad.
+    #[serde(default)]
+    pub rpy: [f64; 3],
+}
+
+impl PoseSpec {
+    /// The transform, after checking that every number is finite.
+    pub fn transform(&self, what: &str) -> Result<Transform> {
+        for (i, v) in self.xyz.iter().chain(&self.rpy).enumerate() {
+            if !v.is_finite() {
+                return Err(Error::param(
+                    what,
+                    format!("component {i} of xyz/rpy is not finite ({v})"),
+                ));
+            }
+        }
+        Ok(transform_from_xyz_rpy(self.xyz, self.rpy))
+    }
+}
+
+/// Optional platform limits (`[platform.limits]`).
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitsSpec {
+    /// Upper bounds on η_p (length δ_m).
+    pub velocity_max: Option<Vec<f64>>,
+    /// Lower bounds on η_p (length δ_m); default −velocity_max.
+    pub velocity_min: Option<Vec<f64>>,
+    /// Wheel spin-rate bound, rad/s.
+    pub wheel_speed_max: Option<f64>,
+    /// Steering-angle lower limits (length δ_s), rad.
+    pub steering_min: Option<Vec<f64>>,
+    /// Steering-angle upper limits (length δ_s), rad.
+    pub steering_max: Option<Vec<f64>>,
+    /// Steering-rate bounds (length δ_s), rad/s.
+    pub steering_rate_max: Option<Vec<f64>>,
+}
+
+/// Layout of an omnidirectional platform.
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum OmniLayout {
+    /// Three omniwheels at 120° (needs `wheel_distance`).
+    #[default]
+    ThreeOmniwheels,
+    /// Four mecanum wheels (needs `half_length`, `half_width`).
+    Mecanum,
+}
+
+/// The `[platform]` table, tagged by `type`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PlatformSpec {
+    /// Fixed base (arm only): q = q_a.
+    Fixed {},
+    /// (3,0) omnidirectional.
+    Omni {
+        /// Wheel layout.
+        #[serde(default)]
+        layout: OmniLayout,
+        /// Wheel radius, m.
+        wheel_radius: f64,
+        /// O' to wheel centre (three omniwheels), m.
+        wheel_distance: Option<f64>,
+        /// Half distance between axles (mecanum), m.
+        half_length: Option<f64>,
+        /// Half track (mecanum), m.
+        half_width: Option<f64>,
+        /// Limits.
+        limits: Option<LimitsSpec>,
+    },
+    /// (2,0) differential drive.
+    #[serde(alias = "differential_drive")]
+    Unicycle {
+        /// Wheel radius r, m.
+        wheel_radius: f64,
+        /// Half-track b, m.
+        half_track: f64,
+        /// Limits.
+        limits: Option<LimitsSpec>,
+    },
+    /// (2,1) one steerable centred wheel at O'.
+    Steered {
+        /// Wheel radius, m.
+        wheel_radius: f64,
+        /// Limits.
+        limits: Option<LimitsSpec>,
+    },
+    /// (1,1) car-like.
+    Car {
+        /// Wheel radius, m.
+        wheel_radius: f64,
+        /// Rear half-track b, m.
+        half_track: f64,
+        /// Wheelbase L, m.
+        wheelbase: f64,
+        /// Limits.
+        limits: Option<LimitsSpec>,
+    },
+    /// (1,2) two steerable wheels at (±L, 0).
+    DoubleSteered {
+        /// Wheel radius, m.
+        wheel_radius: f64,
+        /// Half wheelbase L, m.
+        half_wheelbase: f64,
+        /// Limits.
+        limits: Option<LimitsSpec>,
+    },
+}
+
+/// One MDH row of `[arm] mdh = [...]` (SPEC §2.1).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MdhSpec {
+    /// σ: 0 revolute, 1 prismatic.
+    pub sigma: u8,
+    /// α, rad.
+    #[serde(default)]
+    pub alpha: f64,
+    /// d, m.
+    #[serde(default)]
+    pub d: f64,
+    /// θ⁰ offset, rad.
+    #[serde(default)]
+    pub theta: f64,
+    /// r⁰ offset, m.
+    #[serde(default)]
+    pub r: f64,
+    /// Lower joint limit (rad or m); none when absent.
+    pub q_min: Option<f64>,
+    /// Upper joint limit (rad or m); none when absent.
+    pub q_max: Option<f64>,
+    /// Joint speed limit (rad/s or m/s); none when absent.
+    pub qd_max: Option<f64>,
+}
+
+/// The `[arm]` table.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmSpec {
+    /// MDH rows.
+    pub mdh: Option<Vec<MdhSpec>>,
+    /// URDF path, relative to the robot file.
+    pub urdf: Option<String>,
+    /// URDF base link of the chain.
+    pub base_link: Option<String>,
+    /// URDF end-effector link.
+    pub ee_link: Option<String>,
+    /// Constant tool transform after the last joint frame (MDH) or after
+    /// `ee_link` (URDF).
+    pub tool: Option<PoseSpec>,
+}
+
+fn limits_from(spec: Option<&LimitsSpec>, dm: usize, ds: usize) -> PlatformLimits {
+    let mut l = PlatformLimits::unlimited(dm, ds);
+    let Some(s) = spec else { return l };
+    if let Some(v) = &s.velocity_max {
+        l.velocity_max = v.clone();
+        l.velocity_min = v.iter().map(|x| -x).collect();
+    }
+    if let Some(v) = &s.velocity_min {
+        l.velocity_min = v.clone();
+    }
+    if let Some(v) = s.wheel_speed_max {
+        l.wheel_speed_max = v;
+    }
+    if let Some(v) = &s.steering_min {
+        l.steering_min = v.clone();
+    }
+    if let Some(v) = &s.steering_max {
+        l.steering_max = v.clone();
+    }
+    if let Some(v) = &s.steering_rate_max {
+        l.steering_rate_max = v.clone();
+    }
+    l
+}
+
+impl PlatformSpec {
+    /// Builds the platform model.
+    pub fn build(&self) -> Result<Platform> {
+        let need = |name: &str, v: Option<f64>| {
+            v.ok_or_else(|| Error::param(name, "required for this omni layout".to_string()))
+        };
+        let (geometry, limits) = match self {
+            PlatformSpec::Fixed {} => (PlatformGeometry::Fixed, None),
+            PlatformSpec::Omni {
+                layout,
+                wheel_radius,
+                wheel_distance,
+                half_length,
+                half_width,
+                limits,
+            } => {
+                let g = match layout {
+                    OmniLayout::ThreeOmniwheels => PlatformGeometry::ThreeOmniwheels {
+                        wheel_radius: *wheel_radius,
+                        wheel_distance: need("platform.wheel_distance", *wheel_distance)?,
+                    },
+                    OmniLayout::Mecanum => PlatformGeometry::Mecanum {
+                        wheel_radius: *wheel_radius,
+                        half_length: need("platform.half_length", *half_length)?,
+                        half_width: need("platform.half_width", *half_width)?,
+                    },
+                };
+                (g, limits.as_ref())
+            }
+            PlatformSpec::Unicycle {
+                wheel_radius,
+                half_track,
+                limits,
+            } => (
+                PlatformGeometry::Unicycle {
+                    wheel_radius: *wheel_radius,
+                    half_track: *half_track,
+                },
+                limits.as_ref(),
+            ),
+            PlatformSpec::Steered { wheel_radius, limits } => (
+                PlatformGeometry::SteeredCentred {
+                    wheel_radius: *wheel_radius,
+                },
+                limits.as_ref(),
+            ),
+            PlatformSpec::Car {
+                wheel_radius,
+                half_track,
+                wheelbase,
+                limits,
+            } => (
+                PlatformGeometry::CarLike {
+                    wheel_radius: *wheel_radius,
+                    half_track: *half_track,
+                    wheelbase: *wheelbase,
+                },
+                limits.as_ref(),
+            ),
+            PlatformSpec::DoubleSteered {
+                wheel_radius,
+                half_wheelbase,
+                limits,
+            } => (
+                PlatformGeometry::DoubleSteered {
+                    wheel_radius: *wheel_radius,
+                    half_wheelbase: *half_wheelbase,
+                },
+                limits.as_ref(),
+            ),
+        };
+        let p = Platform::new(geometry)?;
+        let l = limits_from(limits, p.mobility(), p.steerability());
+        p.with_limits(l)
+    }
+}
+
+impl ArmSpec {
+    /// Builds the arm; `base_dir` resolves a relative URDF path.
+    pub fn build(&self, base_dir: &Path) -> Result<SerialArm> {
+        let tool = match &self.tool {
+            Some(t) => t.transform("arm.tool")?,
+            None => Transform::identity(),
+        };
+        match (&self.mdh, &self.urdf) {
+            (Some(_), Some(_)) => Err(Error::param("arm", "give either `mdh` or `urdf`, not both")),
+            (None, None) => Err(Error::param("arm", "missing `mdh = [...]` rows or `urdf = \"path\"`")),
+            (Some(rows), None) => {
+                if self.base_link.is_some() || self.ee_link.is_some() {
+                    return Err(Error::param("arm", "`base_link`/`ee_link` only apply to a URDF arm"));
+                }
+                let rows = rows
+                    .iter()
+                    .enumerate()
+                    .map(|(i, r)| {
+                        let kind = match r.sigma {
+                            0 => JointKind::Revolute,
+                            1 => JointKind::Prismatic,
+                            s => {
+                                return Err(Error::param(
+                                    format!("arm.mdh[{i}].sigma"),
+                                    format!("must be 0 (revolute) or 1 (prismatic), got {s}"),
+                                ));
+                            }
+                        };
+                        Ok(MdhRow {
+                            kind,
+                            alpha: r.alpha,
+                            d: r.d,
+                            theta: r.theta,
+                            r: r.r,
+                            limits: JointLimits {
+                                min: r.q_min.unwrap_or(f64::NEG_INFINITY),
+                                max: r.q_max.unwrap_or(f64::INFINITY),
+                                velocity: r.qd_max.unwrap_or(f64::INFINITY),
+                            },
+                        })
+                    })
+                    .collect::<Result<Vec<_>>>()?;
+                SerialArm::from_mdh(&rows, tool)
+            }
+            (None, Some(urdf)) => {
+                let base = self
+                    .base_link
+                    .as_deref()
+                    .ok_or_else(|| Error::param("arm.base_link", "required with `urdf`"))?;
+                let ee = self
+                    .ee_link
+                    .as_deref()
+                    .ok_or_else(|| Error::param("arm.ee_link", "required with `urdf`"))?;
+                let path = base_dir.join(urdf);
+                SerialArm::from_urdf_file(&path, base, ee, tool)
+            }
+        }
+    }
+}
+
+impl MobileManipulator {
+    /// Loads a robot file; a URDF path inside it is resolved relative to the
+    /// file's folder.
+    pub fn from_file(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let dir = path
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from("."));
+        let stem = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        Self::from_toml_str_named(&text, &dir, path, &stem)
+    }
+
+    /// Parses a robot file held in memory; `base_dir` resolves URDF paths.
+    pub fn from_toml_str(text: &str, base_dir: &Path) -> Result<Self> {
+        Self::from_toml_str_named(text, base_dir, Path::new("<string>"), "robot")
+    }
+
+    fn from_toml_str_named(text: &str, base_dir: &Path, display: &Path, default_name: &str) -> Result<Self> {
+        let file: RobotFile = toml::from_str(text).map_err(|e| Error::Parse {
+            path: display.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let platform = file.platform.build()?;
+        let mount = file.mount.transform("mount")?;
+        let arm = file.arm.build(base_dir)?;
+        Ok(MobileManipulator::new(
+            file.name.unwrap_or_else(|| default_name.to_string()),
+            platform,
+            mount,
+            arm,
+        ))
+    }
+}
+
+/// Robots compiled into the binary, by name: `(name, TOML text)`.
+pub const BUILTIN_ROBOTS: &[(&str, &str)] = &[
+    ("pmm2r", include_str!("../problems/robots/pmm2r.toml")),
+    ("frankie", include_str!("../problems/robots/frankie.toml")),
+    ("omni_panda", include_str!("../problems/robots/omni_panda.toml")),
+    ("car_panda", include_str!("../problems/robots/car_panda.toml")),
+];
+
+/// Loads a robot from a file path, or, when no such file exists, from the
+/// built-in robot of that name (see [`BUILTIN_ROBOTS`]).
+pub fn load_robot(path_or_name: &str) -> Result<MobileManipulator> {
+    let path = Path::new(path_or_name);
+    if path.exists() {
+        return MobileManipulator::from_file(path);
+    }
+    if let Some((name, text)) = BUILTIN_ROBOTS.iter().find(|(n, _)| *n == path_or_name) {
+        return MobileManipulator::from_toml_str_named(
+            text,
+            Path::new("."),
+            Path::new(&format!("<builtin:{name}>")),
+            name,
+        );
+    }
+    Err(Error::Io {
+        path: path.to_path_buf(),
+        source: std::io::Error::new(
+            std::io::ErrorKind::NotFound,
+            format!(
+                "no such file, and not a built-in robot (built-ins: {})",
+                BUILTIN_ROBOTS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+            ),
+        ),
+    })
+}
