@@ -39,15 +39,17 @@ pub fn skew(w: &Vector3<f64>) -> Matrix3<f64> {
 pub fn log_so3(r: &Matrix3<f64>) -> Vector3<f64> {
     let cos = ((r.trace() - 1.0) * 0.5).clamp(-1.0, 1.0);
     let v = Vector3::new(r[(2, 1)] - r[(1, 2)], r[(0, 2)] - r[(2, 0)], r[(1, 0)] - r[(0, 1)]) * 0.5;
-    let theta = cos.acos();
+    let theta = v.norm().atan2(cos);
     if theta < 1e-6 {
         return v * (1.0 + theta * theta / 6.0);
     }
     if std::f64::consts::PI - theta < 1e-4 {
-        // Near π: R ≈ 2 a aᵀ − I, take the axis from the largest diagonal.
-        let b = (r + Matrix3::identity()) * 0.5;
-        let i = (0..3).max_by(|&i, &j| b[(i, i)].total_cmp(&b[(j, j)])).unwrap_or(0);
-        let mut axis = b.column(i).into_owned() / b[(i, i)].max(1e-300).sqrt();
+        // Near π: (R + Rᵀ)/2 = cos θ I + (1 − cos θ) a aᵀ; take the axis from
+        // the column of a aᵀ with the largest diagonal, the sign from vee(R − Rᵀ).
+        let sym = (r + r.transpose()) * 0.5;
+        let aat = (sym - Matrix3::identity() * cos) / (1.0 - cos);
+        let i = (0..3).max_by(|&i, &j| aat[(i, i)].total_cmp(&aat[(j, j)])).unwrap_or(0);
+        let mut axis = aat.column(i).into_owned() / aat[(i, i)].max(1e-300).sqrt();
         axis.normalize_mut();
         if axis.dot(&v) < 0.0 {
             axis = -axis;

@@ -285,14 +285,14 @@ impl Platform {
             }
         }
         for (i, v) in limits.steering_rate_max.iter().enumerate() {
-            if !(*v > 0.0) {
+            if v.is_nan() || *v <= 0.0 {
                 return Err(Error::param(
                     format!("steering_rate_max[{i}]"),
                     format!("must be positive, got {v}"),
                 ));
             }
         }
-        if !(limits.wheel_speed_max > 0.0) {
+        if limits.wheel_speed_max.is_nan() || limits.wheel_speed_max <= 0.0 {
             return Err(Error::param(
                 "wheel_speed_max",
                 format!("must be positive, got {}", limits.wheel_speed_max),

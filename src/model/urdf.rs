@@ -123,7 +123,7 @@ fn from_urdf_robot(robot: &urdf_rs::Robot, base_link: &str, ee_link: &str, tool:
             });
         }
         let axis = Vector3::from(j.axis.xyz.0);
-        if !(axis.norm() > 1e-12) || axis.iter().any(|v| !v.is_finite()) {
+        if axis.iter().any(|v| !v.is_finite()) || axis.norm() <= 1e-12 {
             return Err(Error::param(
                 format!("{}.axis", j.name),
                 format!("axis must be a non-zero finite vector, got {axis:?}"),

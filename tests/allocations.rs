@@ -1,0 +1,94 @@
+//! The per-cycle kinematics allocate nothing after construction: a counting
+//! global allocator watches a loop of updates, Jacobian derivatives, point
+//! Jacobians, manipulability gradients, S(q)u and integration.
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use common::*;
+use nalgebra::{Matrix3xX, Matrix6xX, Vector3};
+use tandem::{Body, Kinematics, Measure, TaskRows};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn control_cycle_kinematics_do_not_allocate() {
+    for robot in all_robots() {
+        let mut rng = Rng::new(41);
+        let qs: Vec<Vec<f64>> = (0..50).map(|_| random_q(&robot, &mut rng)).collect();
+        let us: Vec<Vec<f64>> = (0..50).map(|_| rng.vec(robot.n_u(), -1.0, 1.0)).collect();
+        let mut kin = Kinematics::new(&robot);
+        let mut grad = vec![0.0; robot.nq()];
+        let mut dj = Matrix6xX::zeros(robot.n_eta());
+        let mut jp = Matrix3xX::zeros(robot.n_eta());
+        let mut qd = vec![0.0; robot.nq()];
+        let mut next = vec![0.0; robot.nq()];
+        let mut rates = vec![0.0; robot.platform().wheels().len()];
+        let local = Vector3::new(0.1, 0.0, 0.05);
+        let last = Body::Link(robot.arm().dof());
+        let mut sink = 0.0;
+
+        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        for (q, u) in qs.iter().zip(&us) {
+            kin.update(q).unwrap();
+            for k in 0..robot.nq() {
+                kin.jacobian_derivative_into(k, &mut dj).unwrap();
+            }
+            let p = kin.body_point(last, &local).unwrap();
+            kin.point_jacobian_into(last, &p, &mut jp).unwrap();
+            for m in [Measure::Whole, Measure::Arm, Measure::Product] {
+                sink += kin
+                    .manipulability_gradient_into(m, TaskRows::Position, &mut grad)
+                    .unwrap();
+            }
+            sink += kin.manipulability(TaskRows::Pose) + kin.arm_manipulability(TaskRows::Planar);
+            robot.qdot_into(q, u, &mut qd).unwrap();
+            robot.integrate(q, u, 0.01, &mut next).unwrap();
+            sink += robot.nonholonomic_residual(q, &qd).unwrap();
+            let so = robot.steering_offset();
+            let beta = &q[so..so + robot.platform().steerability()];
+            robot
+                .platform()
+                .wheel_rates_into(beta, &u[..robot.platform().mobility()], &mut rates);
+        }
+        let after = ALLOCATIONS.load(Ordering::SeqCst);
+        assert!(sink.is_finite());
+        assert_eq!(
+            after - before,
+            0,
+            "{}: {} allocations in 50 cycles",
+            robot.name(),
+            after - before
+        );
+    }
+}
+
+#[test]
+fn the_counter_sees_allocations() {
+    // Guards the test above against a counter that counts nothing.
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let v: Vec<f64> = std::hint::black_box(vec![1.0; 100]);
+    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    assert!(after > before && v.len() == 100);
+}
