@@ -11,6 +11,7 @@
 //! * [`robot_file`]: the TOML robot-file format and the built-in robots;
 //! * [`math`]: rigid-body helpers; [`error`]: the [`Error`] type.
 
+pub mod collision;
 pub mod error;
 pub mod kinematics;
 pub mod manipulability;
@@ -23,7 +24,7 @@ pub use kinematics::{Body, Kinematics, TaskRows};
 pub use manipulability::Measure;
 pub use math::Transform;
 pub use model::{
-    ChainLink, Joint, JointKind, JointLimits, MdhRow, MobileManipulator, Platform, PlatformGeometry, PlatformLimits,
-    SerialArm, Wheel, WheelKind,
+    ChainLink, CollisionGeometry, Joint, JointKind, JointLimits, MdhRow, MobileManipulator, Platform, PlatformGeometry,
+    PlatformLimits, PlatformShape, SerialArm, Wheel, WheelKind,
 };
 pub use robot_file::{BUILTIN_ROBOTS, load_robot};

@@ -52,6 +52,117 @@ pub struct RobotFile {
     pub mount: PoseSpec,
     /// The `[arm]` table.
     pub arm: ArmSpec,
+    /// The optional `[collision]` table.
+    pub collision: Option<CollisionSpec>,
+}
+
+/// Platform collision shape in a robot file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "shape", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PlatformShapeSpec {
+    /// Vertical cylinder.
+    Cylinder {
+        /// Radius, m.
+        radius: f64,
+        /// Height, m.
+        height: f64,
+        /// Centre in the platform frame, m (default: standing on z' = 0).
+        center: Option<[f64; 3]>,
+    },
+    /// Axis-aligned box.
+    Box {
+        /// Half extents, m.
+        half_extents: [f64; 3],
+        /// Centre in the platform frame, m (default: standing on z' = 0).
+        center: Option<[f64; 3]>,
+    },
+    /// No platform body.
+    None {},
+}
+
+/// The `[collision]` table: robot bodies for distance queries.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CollisionSpec {
+    /// Platform shape (default: cylinder r = 0.3 m, h = 0.3 m).
+    pub platform: Option<PlatformShapeSpec>,
+    /// Capsule radius of every arm body, m (default 0.05).
+    pub link_radius: Option<f64>,
+    /// Per-body capsule radii for link0..link{n}, m (overrides `link_radius`).
+    pub link_radii: Option<Vec<f64>>,
+    /// Self-collision pairs by body name: "platform", "link0" … "link{n}".
+    #[serde(default)]
+    pub self_collision: Vec<[String; 2]>,
+}
+
+fn parse_body(name: &str, n_links: usize) -> Result<crate::kinematics::Body> {
+    if name == "platform" {
+        return Ok(crate::kinematics::Body::Platform);
+    }
+    name.strip_prefix("link")
+        .and_then(|s| s.parse::<usize>().ok())
+        .filter(|i| *i <= n_links)
+        .map(crate::kinematics::Body::Link)
+        .ok_or_else(|| {
+            Error::param(
+                "collision.self_collision",
+                format!("unknown body '{name}'; expected \"platform\" or link0 … link{n_links}"),
+            )
+        })
+}
+
+impl CollisionSpec {
+    /// Builds the geometry for an arm with `n` joints.
+    pub fn build(&self, n: usize, mobile: bool) -> Result<crate::model::CollisionGeometry> {
+        use crate::model::{CollisionGeometry, PlatformShape};
+        use nalgebra::Vector3;
+        let mut g = CollisionGeometry::default_for(n, mobile);
+        let pos = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(Error::param(name, format!("must be positive, got {v}")))
+            }
+        };
+        match &self.platform {
+            None => {}
+            Some(PlatformShapeSpec::None {}) => g.platform = None,
+            Some(PlatformShapeSpec::Cylinder { radius, height, center }) => {
+                let (r, h) = (
+                    pos("collision.platform.radius", *radius)?,
+                    pos("collision.platform.height", *height)?,
+                );
+                g.platform = Some(PlatformShape::Cylinder {
+                    radius: r,
+                    half_height: h / 2.0,
+                    center: center.map(Vector3::from).unwrap_or(Vector3::new(0.0, 0.0, h / 2.0)),
+                });
+            }
+            Some(PlatformShapeSpec::Box { half_extents, center }) => {
+                for (i, v) in half_extents.iter().enumerate() {
+                    pos(&format!("collision.platform.half_extents[{i}]"), *v)?;
+                }
+                g.platform = Some(PlatformShape::Box {
+                    half_extents: Vector3::from(*half_extents),
+                    center: center
+                        .map(Vector3::from)
+                        .unwrap_or(Vector3::new(0.0, 0.0, half_extents[2])),
+                });
+            }
+        }
+        if let Some(r) = self.link_radius {
+            g.link_radii = vec![r; n + 1];
+        }
+        if let Some(r) = &self.link_radii {
+            g.link_radii = r.clone();
+        }
+        g.self_pairs = self
+            .self_collision
+            .iter()
+            .map(|[a, b]| Ok((parse_body(a, n)?, parse_body(b, n)?)))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(g)
+    }
 }
 
 /// A constant transform `Trans(xyz)·Rot(rpy)`, rpy in rad with
@@ -407,15 +518,29 @@ impl MobileManipulator {
             path: display.to_path_buf(),
             message: e.to_string(),
         })?;
+        Self::from_robot_file(&file, base_dir, default_name)
+    }
+
+    /// Builds a robot from a parsed robot file (e.g. a `[robot]` table inlined
+    /// in a scenario); `base_dir` resolves URDF paths.
+    pub fn from_robot_file(file: &RobotFile, base_dir: &Path, default_name: &str) -> Result<Self> {
         let platform = file.platform.build()?;
         let mount = file.mount.transform("mount")?;
         let arm = file.arm.build(base_dir)?;
-        Ok(MobileManipulator::new(
-            file.name.unwrap_or_else(|| default_name.to_string()),
+        let collision = match &file.collision {
+            Some(c) => Some(c.build(arm.dof(), platform.posture_dim() == 3)?),
+            None => None,
+        };
+        let robot = MobileManipulator::new(
+            file.name.clone().unwrap_or_else(|| default_name.to_string()),
             platform,
             mount,
             arm,
-        ))
+        );
+        match collision {
+            Some(c) => robot.with_collision(c),
+            None => Ok(robot),
+        }
     }
 }
 

@@ -14,7 +14,7 @@
 
 use nalgebra::{DMatrix, Vector3};
 
-use super::{Platform, SerialArm};
+use super::{CollisionGeometry, Platform, SerialArm};
 use crate::error::{Error, Result, check_vector};
 use crate::math::{Transform, se2_exp};
 
@@ -25,18 +25,72 @@ pub struct MobileManipulator {
     platform: Platform,
     mount: Transform,
     arm: SerialArm,
+    collision: CollisionGeometry,
 }
 
 impl MobileManipulator {
     /// Assembles a robot; `mount = ^{R'}T_0` places the arm base in the
     /// platform frame.
+    /// The collision geometry is the default of
+    /// [`CollisionGeometry::default_for`]; replace it with
+    /// [`MobileManipulator::with_collision`].
     pub fn new(name: impl Into<String>, platform: Platform, mount: Transform, arm: SerialArm) -> Self {
+        let collision = CollisionGeometry::default_for(arm.dof(), platform.posture_dim() == 3);
         MobileManipulator {
             name: name.into(),
             platform,
             mount,
             arm,
+            collision,
         }
+    }
+
+    /// Replaces the collision geometry after checking its dimensions.
+    pub fn with_collision(mut self, collision: CollisionGeometry) -> Result<Self> {
+        let n = self.arm.dof() + 1;
+        if collision.link_radii.len() != n {
+            return Err(Error::DimensionMismatch {
+                what: "collision link_radii (one per arm body 0..=n_a)".into(),
+                expected: n,
+                got: collision.link_radii.len(),
+            });
+        }
+        if let Some((i, r)) = collision
+            .link_radii
+            .iter()
+            .enumerate()
+            .find(|(_, r)| !(r.is_finite() && **r >= 0.0))
+        {
+            return Err(Error::param(
+                format!("collision.link_radii[{i}]"),
+                format!("must be ≥ 0, got {r}"),
+            ));
+        }
+        for (a, b) in &collision.self_pairs {
+            for body in [a, b] {
+                if let crate::kinematics::Body::Link(i) = body
+                    && *i >= n
+                {
+                    return Err(Error::param(
+                        "collision.self_collision",
+                        format!("body link{i} does not exist (arm bodies are link0..link{})", n - 1),
+                    ));
+                }
+            }
+            if a == b {
+                return Err(Error::param(
+                    "collision.self_collision",
+                    format!("a body cannot collide with itself ({a:?})"),
+                ));
+            }
+        }
+        self.collision = collision;
+        Ok(self)
+    }
+
+    /// The robot's collision geometry.
+    pub fn collision(&self) -> &CollisionGeometry {
+        &self.collision
     }
 
     /// Robot name.

@@ -1,0 +1,471 @@
+//! Distances between robot bodies and obstacles — the only module that talks
+//! to `parry3d-f64`.
+//!
+//! Conventions (SPEC §6.3, §7.2.3): for every pair (robot body, obstacle) the
+//! report holds the **signed** distance `d` (negative = penetration depth), the
+//! witness points on both shapes, and the unit normal `n` **from the obstacle
+//! to the robot** (so `p_robot − p_obstacle = d n` when separated). The
+//! distance rate is linear in η:
+//!
+//! ```text
+//!  ḋ = nᵀ (J̄_pt(p_robot) η − v_o) = row · η + offset,   offset = −nᵀ v_o
+//! ```
+//!
+//! with `J̄_pt` the point Jacobian of the robot witness point treated as
+//! body-fixed (envelope argument). For a self-collision pair (a, b) the normal
+//! points from b to a and `row = nᵀ(J̄_pt,a − J̄_pt,b)`.
+//!
+//! Obstacle frames: a cylinder or capsule has its axis along the obstacle
+//! frame's z; a half-space `{x : nᵀx ≤ 0}` is the solid side of the plane
+//! through the frame origin with outward normal n. Obstacles move with a
+//! constant linear velocity `v_o` (world frame, m/s).
+
+use nalgebra::{Matrix3xX, Vector3};
+use parry3d_f64::math::{Matrix as PMat3, Pose, Rotation as PRot, Vector as PVec};
+use parry3d_f64::shape::SharedShape;
+
+use crate::error::{Error, Result};
+use crate::kinematics::{Body, Kinematics};
+use crate::math::Transform;
+use crate::model::{MobileManipulator, PlatformShape};
+
+/// Distances larger than this are reported as this value with a zero row.
+pub const MAX_QUERY_DISTANCE: f64 = 1.0e3;
+
+/// Geometry of an obstacle, in its own frame.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ObstacleShape {
+    /// Sphere of the given radius (m).
+    Ball {
+        /// Radius, m.
+        radius: f64,
+    },
+    /// Box with the given half extents (m).
+    Cuboid {
+        /// Half extents along the frame axes, m.
+        half_extents: [f64; 3],
+    },
+    /// Capsule with axis z: segment of half length `half_height`, radius `radius`.
+    Capsule {
+        /// Half length of the core segment, m.
+        half_height: f64,
+        /// Radius, m.
+        radius: f64,
+    },
+    /// Cylinder with axis z.
+    Cylinder {
+        /// Half height, m.
+        half_height: f64,
+        /// Radius, m.
+        radius: f64,
+    },
+    /// Convex hull of points given in the obstacle frame (m).
+    ConvexPolyhedron {
+        /// Vertices (at least 4, not coplanar).
+        points: Vec<[f64; 3]>,
+    },
+    /// Half-space `{x : nᵀx ≤ 0}` in the obstacle frame.
+    HalfSpace {
+        /// Outward normal (need not be unit).
+        normal: [f64; 3],
+    },
+}
+
+/// An obstacle: a shape with a pose at t = 0 and a constant linear velocity.
+#[derive(Debug, Clone)]
+pub struct Obstacle {
+    /// Name used in logs.
+    pub name: String,
+    /// Geometry.
+    pub shape: ObstacleShape,
+    /// Pose at t = 0 (world frame).
+    pub pose: Transform,
+    /// Constant linear velocity, world frame, m/s.
+    pub velocity: Vector3<f64>,
+}
+
+impl Obstacle {
+    /// A static obstacle.
+    pub fn new(name: impl Into<String>, shape: ObstacleShape, pose: Transform) -> Self {
+        Obstacle {
+            name: name.into(),
+            shape,
+            pose,
+            velocity: Vector3::zeros(),
+        }
+    }
+
+    /// Pose at time t: the frame translated by `v_o t`.
+    pub fn pose_at(&self, t: f64) -> Transform {
+        let mut p = self.pose;
+        p.translation.vector += self.velocity * t;
+        p
+    }
+
+    /// Checks the parameters (positive radii and extents, finite numbers).
+    pub fn validate(&self) -> Result<()> {
+        let pos = |what: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(Error::param(
+                    format!("obstacle '{}'.{what}", self.name),
+                    format!("must be positive, got {v}"),
+                ))
+            }
+        };
+        match &self.shape {
+            ObstacleShape::Ball { radius } => pos("radius", *radius)?,
+            ObstacleShape::Cuboid { half_extents } => {
+                for v in half_extents {
+                    pos("half_extents", *v)?;
+                }
+            }
+            ObstacleShape::Capsule { half_height, radius } | ObstacleShape::Cylinder { half_height, radius } => {
+                pos("radius", *radius)?;
+                pos("half_height", *half_height)?;
+            }
+            ObstacleShape::ConvexPolyhedron { points } => {
+                if points.len() < 4 || points.iter().flatten().any(|v| !v.is_finite()) {
+                    return Err(Error::param(
+                        format!("obstacle '{}'.points", self.name),
+                        "need at least 4 finite, non-coplanar points",
+                    ));
+                }
+            }
+            ObstacleShape::HalfSpace { normal } => {
+                let n = Vector3::from(*normal);
+                if !n.iter().all(|v| v.is_finite()) || n.norm() < 1e-12 {
+                    return Err(Error::param(
+                        format!("obstacle '{}'.normal", self.name),
+                        "must be a non-zero vector",
+                    ));
+                }
+            }
+        }
+        if !self.velocity.iter().all(|v| v.is_finite()) {
+            return Err(Error::param(
+                format!("obstacle '{}'.velocity", self.name),
+                "must be finite",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The parry core shape, its pose in the obstacle frame and its margin
+    /// (the obstacle is the core dilated by the margin).
+    fn parry_shape(&self) -> Result<(SharedShape, Transform, f64)> {
+        self.validate()?;
+        let z_up = Transform::from_parts(
+            nalgebra::Translation3::identity(),
+            nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+        );
+        Ok(match &self.shape {
+            ObstacleShape::Ball { radius } => (SharedShape::ball(*radius), Transform::identity(), 0.0),
+            ObstacleShape::Cuboid { half_extents: h } => {
+                (SharedShape::cuboid(h[0], h[1], h[2]), Transform::identity(), 0.0)
+            }
+            ObstacleShape::Capsule { half_height, radius } => (
+                SharedShape::segment(PVec::new(0.0, 0.0, -half_height), PVec::new(0.0, 0.0, *half_height)),
+                Transform::identity(),
+                *radius,
+            ),
+            // parry's cylinder axis is y; Rx(π/2) maps y onto z.
+            ObstacleShape::Cylinder { half_height, radius } => {
+                (SharedShape::cylinder(*half_height, *radius), z_up, 0.0)
+            }
+            ObstacleShape::ConvexPolyhedron { points } => {
+                let pts: Vec<PVec> = points.iter().map(|p| PVec::new(p[0], p[1], p[2])).collect();
+                let s = SharedShape::convex_hull(&pts).ok_or_else(|| {
+                    Error::param(
+                        format!("obstacle '{}'.points", self.name),
+                        "the convex hull is degenerate",
+                    )
+                })?;
+                (s, Transform::identity(), 0.0)
+            }
+            ObstacleShape::HalfSpace { normal } => {
+                let n = Vector3::from(*normal).normalize();
+                (
+                    SharedShape::halfspace(PVec::new(n.x, n.y, n.z)),
+                    Transform::identity(),
+                    0.0,
+                )
+            }
+        })
+    }
+}
+
+/// What the robot body of a pair is checked against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PairTarget {
+    /// Obstacle index.
+    Obstacle(usize),
+    /// Another robot body (self-collision), by index into the body list.
+    Body(usize),
+}
+
+/// One robot collision body.
+#[derive(Debug, Clone)]
+pub struct RobotShape {
+    /// Name: `platform` or `link{i}`.
+    pub name: String,
+    /// The body it moves with.
+    pub body: Body,
+    shape: SharedShape,
+    /// Pose of the shape in the body frame.
+    offset: Transform,
+    /// The body is `shape` dilated by this radius (m).
+    margin: f64,
+}
+
+/// The result of one pair query (see the module docs for the conventions).
+#[derive(Debug, Clone)]
+pub struct DistanceReport {
+    /// Index of the robot body in [`CollisionWorld::bodies`].
+    pub robot_body: usize,
+    /// The other side.
+    pub target: PairTarget,
+    /// Signed distance d, m (negative = penetration).
+    pub distance: f64,
+    /// Witness point on the robot body, world frame.
+    pub point_robot: Vector3<f64>,
+    /// Witness point on the other shape, world frame.
+    pub point_other: Vector3<f64>,
+    /// Unit normal from the other shape to the robot body.
+    pub normal: Vector3<f64>,
+    /// `ḋ = row · η + offset`: row (length Δm).
+    pub row: Vec<f64>,
+    /// `ḋ = row · η + offset`: offset (m/s), `−nᵀ v_o`.
+    pub offset: f64,
+}
+
+/// Robot bodies, obstacles, the pair list and the latest distance reports.
+#[derive(Debug, Clone)]
+pub struct CollisionWorld {
+    bodies: Vec<RobotShape>,
+    obstacles: Vec<(Obstacle, SharedShape, Transform, f64)>,
+    reports: Vec<DistanceReport>,
+    jp_a: Matrix3xX<f64>,
+    jp_b: Matrix3xX<f64>,
+}
+
+fn to_pose(t: &Transform) -> Pose {
+    let m = t.rotation.matrix();
+    let c = |j: usize| PVec::new(m[(0, j)], m[(1, j)], m[(2, j)]);
+    let rot = PRot::from_mat3(&PMat3::from_cols(c(0), c(1), c(2))).normalize();
+    let p = t.translation.vector;
+    Pose::from_parts(PVec::new(p.x, p.y, p.z), rot)
+}
+
+fn from_vec(v: PVec) -> Vector3<f64> {
+    Vector3::new(v.x, v.y, v.z)
+}
+
+impl CollisionWorld {
+    /// Builds the robot bodies from the robot's collision geometry and pairs
+    /// every body with every obstacle, plus the declared self-collision pairs.
+    /// Arm bodies with zero length and zero radius are skipped.
+    pub fn new(robot: &MobileManipulator, obstacles: Vec<Obstacle>) -> Result<Self> {
+        let geo = robot.collision();
+        let mut bodies = Vec::new();
+        if let Some(ps) = geo.platform {
+            let (shape, offset) = match ps {
+                PlatformShape::Cylinder {
+                    radius,
+                    half_height,
+                    center,
+                } => (
+                    SharedShape::cylinder(half_height, radius),
+                    Transform::from_parts(
+                        center.into(),
+                        nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+                    ),
+                ),
+                PlatformShape::Box {
+                    half_extents: h,
+                    center,
+                } => (
+                    SharedShape::cuboid(h.x, h.y, h.z),
+                    Transform::from_parts(center.into(), nalgebra::Rotation3::identity()),
+                ),
+            };
+            bodies.push(RobotShape {
+                name: "platform".into(),
+                body: Body::Platform,
+                shape,
+                offset,
+                margin: 0.0,
+            });
+        }
+        let arm = robot.arm();
+        let n = arm.dof();
+        for i in 0..=n {
+            let end = if i < n {
+                arm.joints()[i].origin.translation.vector
+            } else {
+                arm.tool().translation.vector
+            };
+            let r = geo.link_radii[i];
+            if r == 0.0 && end.norm() < 1e-12 {
+                continue;
+            }
+            // A capsule is queried as its core segment dilated by r: GJK on a
+            // segment converges exactly, on a rounded surface only to about
+            // √(GJK tolerance) in the normal.
+            let (shape, margin) = if end.norm() < 1e-12 {
+                (SharedShape::ball(r), 0.0)
+            } else {
+                (SharedShape::segment(PVec::ZERO, PVec::new(end.x, end.y, end.z)), r)
+            };
+            bodies.push(RobotShape {
+                name: format!("link{i}"),
+                body: Body::Link(i),
+                shape,
+                offset: Transform::identity(),
+                margin,
+            });
+        }
+        let obstacles = obstacles
+            .into_iter()
+            .map(|o| {
+                let (s, off, margin) = o.parry_shape()?;
+                Ok((o, s, off, margin))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let n_eta = robot.n_eta();
+        let mut reports = Vec::new();
+        let blank = |robot_body, target| DistanceReport {
+            robot_body,
+            target,
+            distance: MAX_QUERY_DISTANCE,
+            point_robot: Vector3::zeros(),
+            point_other: Vector3::zeros(),
+            normal: Vector3::z(),
+            row: vec![0.0; n_eta],
+            offset: 0.0,
+        };
+        for b in 0..bodies.len() {
+            for o in 0..obstacles.len() {
+                reports.push(blank(b, PairTarget::Obstacle(o)));
+            }
+        }
+        for (a, b) in &geo.self_pairs {
+            let find = |body: &Body| {
+                bodies.iter().position(|s| s.body == *body).ok_or_else(|| {
+                    Error::param(
+                        "collision.self_collision",
+                        format!("body {body:?} has no collision shape"),
+                    )
+                })
+            };
+            reports.push(blank(find(a)?, PairTarget::Body(find(b)?)));
+        }
+        Ok(CollisionWorld {
+            bodies,
+            obstacles,
+            reports,
+            jp_a: Matrix3xX::zeros(n_eta),
+            jp_b: Matrix3xX::zeros(n_eta),
+        })
+    }
+
+    /// The robot collision bodies.
+    pub fn bodies(&self) -> &[RobotShape] {
+        &self.bodies
+    }
+
+    /// The obstacles.
+    pub fn obstacles(&self) -> impl Iterator<Item = &Obstacle> {
+        self.obstacles.iter().map(|(o, _, _, _)| o)
+    }
+
+    /// Number of obstacles.
+    pub fn n_obstacles(&self) -> usize {
+        self.obstacles.len()
+    }
+
+    /// The reports of the last [`CollisionWorld::update`], one per pair, in a
+    /// fixed order (body-major over obstacles, then self-collision pairs).
+    pub fn reports(&self) -> &[DistanceReport] {
+        &self.reports
+    }
+
+    /// Smallest signed distance over all pairs, or `None` without pairs.
+    pub fn min_distance(&self) -> Option<f64> {
+        self.reports.iter().map(|r| r.distance).reduce(f64::min)
+    }
+
+    /// World pose of a robot body's shape at the current kinematics.
+    fn body_pose(&self, kin: &Kinematics, b: usize) -> Transform {
+        let s = &self.bodies[b];
+        let frame = kin.body_frame(s.body).copied().unwrap_or_else(Transform::identity);
+        frame * s.offset
+    }
+
+    /// Recomputes every pair at the kinematics' configuration and time `t`
+    /// (which places moving obstacles).
+    pub fn update(&mut self, kin: &Kinematics, t: f64) -> Result<()> {
+        for k in 0..self.reports.len() {
+            let (rb, target) = (self.reports[k].robot_body, self.reports[k].target);
+            let pose_a = to_pose(&self.body_pose(kin, rb));
+            let (pose_b, shape_b, margin_b, v_o, body_b) = match target {
+                PairTarget::Obstacle(o) => {
+                    let (obs, shape, off, margin) = &self.obstacles[o];
+                    (
+                        to_pose(&(obs.pose_at(t) * off)),
+                        shape.clone(),
+                        *margin,
+                        obs.velocity,
+                        None,
+                    )
+                }
+                PairTarget::Body(b) => (
+                    to_pose(&self.body_pose(kin, b)),
+                    self.bodies[b].shape.clone(),
+                    self.bodies[b].margin,
+                    Vector3::zeros(),
+                    Some(self.bodies[b].body),
+                ),
+            };
+            let margin_a = self.bodies[rb].margin;
+            // The other shape goes first: parry 0.31.1's support-map/half-space
+            // dispatch passes the relative pose un-inverted when the half-space
+            // is the second shape, so a half-space must be shape 1. Then
+            // normal1 points from the other shape toward the robot body.
+            let contact = parry3d_f64::query::contact(
+                &pose_b,
+                shape_b.as_ref(),
+                &pose_a,
+                self.bodies[rb].shape.as_ref(),
+                MAX_QUERY_DISTANCE,
+            )
+            .map_err(|_| Error::param("collision", "unsupported shape pair"))?;
+            let rep = &mut self.reports[k];
+            let Some(c) = contact else {
+                rep.distance = MAX_QUERY_DISTANCE;
+                rep.row.iter_mut().for_each(|v| *v = 0.0);
+                rep.offset = 0.0;
+                continue;
+            };
+            // Dilations move the surfaces along the normal.
+            rep.normal = from_vec(c.normal1);
+            rep.distance = c.dist - margin_a - margin_b;
+            rep.point_robot = from_vec(c.point2) - rep.normal * margin_a;
+            rep.point_other = from_vec(c.point1) + rep.normal * margin_b;
+            let n = rep.normal;
+            kin.point_jacobian_into(self.bodies[rb].body, &rep.point_robot, &mut self.jp_a)?;
+            for (j, r) in rep.row.iter_mut().enumerate() {
+                *r = n.dot(&self.jp_a.column(j).into_owned());
+            }
+            if let Some(bb) = body_b {
+                kin.point_jacobian_into(bb, &rep.point_other, &mut self.jp_b)?;
+                for (j, r) in rep.row.iter_mut().enumerate() {
+                    *r -= n.dot(&self.jp_b.column(j).into_owned());
+                }
+            }
+            rep.offset = -n.dot(&v_o);
+        }
+        Ok(())
+    }
+}
