@@ -12,12 +12,20 @@
 //! * [`math`]: rigid-body helpers; [`error`]: the [`Error`] type.
 
 pub mod collision;
+pub mod control;
+pub mod criteria;
 pub mod error;
 pub mod kinematics;
 pub mod manipulability;
 pub mod math;
 pub mod model;
+pub mod plot;
+pub mod problem;
+pub mod report;
 pub mod robot_file;
+pub mod sim;
+pub mod task;
+pub mod trajectory;
 
 pub use error::{Error, Result};
 pub use kinematics::{Body, Kinematics, TaskRows};

@@ -8,8 +8,9 @@ use tandem::{Kinematics, Measure, MobileManipulator, TaskRows, WheelKind, load_r
 
 /// Kinematic whole-body control of wheeled mobile manipulators.
 ///
-/// With no subcommand, inspects the built-in default robot (pmm2r, the
-/// paper's unicycle + planar 2R arm).
+/// With no subcommand, runs the built-in default scenario (the paper's
+/// blackboard line, pseudo-inverse law on the pmm2r robot) and writes its
+/// output to out/blackboard/.
 #[derive(Parser)]
 #[command(name = "tandem", version, about, long_about = None)]
 struct Cli {
@@ -19,6 +20,19 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run a scenario file: closed-loop simulation, then write
+    /// DIR/trajectory.csv (one row per step), DIR/summary.json and the
+    /// figures DIR/topview.svg and DIR/timeplots.svg.
+    Run {
+        /// Scenario file (TOML), or the name of a built-in scenario (blackboard).
+        problem: String,
+        /// Output folder (default: out/<scenario name>).
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+        /// Do not draw the progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Print a robot's platform class (δ_m, δ_s), dimensions, joints with
     /// limits and EE link.
     Inspect {
@@ -47,10 +61,15 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         None => {
-            println!("tandem: no subcommand given; inspecting the built-in default robot 'pmm2r'.");
+            println!("tandem: no subcommand given; running the built-in default scenario 'blackboard'.");
             println!("(run `tandem --help` for the commands)\n");
-            inspect("pmm2r")
+            run(
+                "blackboard",
+                Some(std::path::Path::new("out").join("blackboard")),
+                false,
+            )
         }
+        Some(Command::Run { problem, out, quiet }) => run(&problem, out, quiet),
         Some(Command::Inspect { robot }) => inspect(&robot),
         Some(Command::Kinematics { robot, q }) => kinematics(&robot, &q),
         Some(Command::Robots) => {
@@ -72,6 +91,48 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+fn run(problem: &str, out: Option<std::path::PathBuf>, quiet: bool) -> Result<(), Box<dyn std::error::Error>> {
+    let scenario = if std::path::Path::new(problem).exists() {
+        tandem::problem::Scenario::from_file(problem)?
+    } else {
+        tandem::problem::Scenario::builtin(problem).map_err(|e| format!("{problem}: no such file, and {e}"))?
+    };
+    let dir = out.unwrap_or_else(|| std::path::Path::new("out").join(&scenario.name));
+    let report = tandem::report::run_to_dir(&scenario, &dir, !quiet)?;
+    let s = &report.summary;
+    println!(
+        "scenario {} ({}), controller {}: {} steps",
+        s.scenario, scenario.description, s.controller, s.steps
+    );
+    println!(
+        "  tracking error: max {:.3e}, after {:.2} s {}, final {:.3e}",
+        s.tracking_error_max,
+        s.transient_time,
+        s.tracking_error_max_after_transient
+            .map_or("n/a".into(), |v| format!("{v:.3e}")),
+        s.tracking_error_final
+    );
+    println!(
+        "  manipulability: mean {:.4}, min {:.4}",
+        s.manipulability_mean, s.manipulability_min
+    );
+    if let Some(d) = s.min_obstacle_distance {
+        println!("  min obstacle distance: {d:.4} m");
+    }
+    println!(
+        "  control cycle: median {:.1} µs, p99 {:.1} µs",
+        s.cycle_time_us.median, s.cycle_time_us.p99
+    );
+    println!(
+        "  wrote {}/{{trajectory.csv, summary.json, topview.svg, timeplots.svg}}",
+        dir.display()
+    );
+    if let Some(e) = &report.outcome.error {
+        return Err(format!("the run stopped early at t = {:.3} s: {e}", s.time_reached).into());
+    }
+    Ok(())
 }
 
 fn fmt_bound(v: f64) -> String {

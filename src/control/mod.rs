@@ -1,0 +1,112 @@
+//! Controllers: one control cycle turns the measured configuration q and
+//! the time t into a command u = (η, ζ) (SPEC §4.1).
+//!
+//! Every controller implements [`Controller`]. A cycle returns `Ok(&Command)`
+//! whose `status` says how the command was obtained; `Err` is reserved for
+//! misuse (a q of the wrong length, NaN in q). A command never holds NaN.
+
+mod pinv;
+
+pub use pinv::{PinvController, PinvSettings, PseudoInverse};
+
+use crate::error::Result;
+use crate::model::MobileManipulator;
+
+/// How a command was obtained.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum ControlStatus {
+    /// Exact law (full-rank task Jacobian, no damping).
+    Exact,
+    /// Damped least squares with damping μ² (SPEC §6.4).
+    Damped {
+        /// The damping μ² used.
+        mu2: f64,
+    },
+    /// The law produced a non-finite value; the command is a safe stop u = 0.
+    SafeStop,
+}
+
+impl ControlStatus {
+    /// Short name used in logs and summaries.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ControlStatus::Exact => "exact",
+            ControlStatus::Damped { .. } => "damped",
+            ControlStatus::SafeStop => "safe_stop",
+        }
+    }
+}
+
+/// Per-cycle diagnostics.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Diagnostics {
+    /// ‖e‖ of the task error (mixed units for pose tasks: m and rad).
+    pub error_norm: f64,
+    /// Whole-system manipulability w on the task rows.
+    pub manipulability: f64,
+    /// Arm-only manipulability w_a on the task rows.
+    pub arm_manipulability: f64,
+    /// Smallest signed robot–obstacle distance (m), when distances are computed.
+    pub min_distance: Option<f64>,
+    /// Value of the criterion P.
+    pub criterion: f64,
+}
+
+/// The output of a control cycle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Command {
+    /// u = (η, ζ): η = (η_p, q̇_a) (length Δm), then steering rates ζ (δ_s).
+    pub u: Vec<f64>,
+    /// Status of the cycle.
+    pub status: ControlStatus,
+    /// Diagnostics.
+    pub diagnostics: Diagnostics,
+    /// Time derivative of the controller's internal state (empty if none).
+    pub state_rate: Vec<f64>,
+    n_eta: usize,
+}
+
+impl Command {
+    /// A zero command for a robot.
+    pub fn zeros(robot: &MobileManipulator, state_dim: usize) -> Self {
+        Command {
+            u: vec![0.0; robot.n_u()],
+            status: ControlStatus::Exact,
+            diagnostics: Diagnostics::default(),
+            state_rate: vec![0.0; state_dim],
+            n_eta: robot.n_eta(),
+        }
+    }
+
+    /// η = (η_p, q̇_a).
+    pub fn eta(&self) -> &[f64] {
+        &self.u[..self.n_eta]
+    }
+
+    /// Steering rates ζ.
+    pub fn zeta(&self) -> &[f64] {
+        &self.u[self.n_eta..]
+    }
+}
+
+/// A control law evaluated once per control cycle.
+pub trait Controller {
+    /// Name used in summaries (`pinv`, `qp`, `decomposed`).
+    fn name(&self) -> &str;
+
+    /// The robot model.
+    fn robot(&self) -> &MobileManipulator;
+
+    /// One control cycle at configuration q and time t.
+    fn control(&mut self, q: &[f64], t: f64) -> Result<&Command>;
+
+    /// Internal state integrated with the plant (e.g. the transverse
+    /// function's α); empty by default.
+    fn state(&self) -> &[f64] {
+        &[]
+    }
+
+    /// Sets the internal state (length of [`Controller::state`]).
+    fn set_state(&mut self, _x: &[f64]) {}
+}

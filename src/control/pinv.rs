@@ -1,0 +1,328 @@
+//! The global approach: the closed-form pseudo-inverse law (SPEC §6).
+//!
+//! ```text
+//!  η = J̄⁺ b + (I − J̄⁺J̄) g,     b = ξ̇* + W e,   g = −∇_η P = −Sᵀ∇_q P
+//!  J̄⁺ = J̄ᵀ (J̄J̄ᵀ + μ² I)⁻¹      (μ = 0: exact; μ > 0: damped least squares)
+//! ```
+//!
+//! With μ = 0 and J̄ of full row rank, `J̄J̄⁺ = I` and the error obeys
+//! `ė = −W e` exactly in continuous time; the internal motion `N g`
+//! decreases P (`Ṗ_int = −‖N∇_η P‖² ≤ 0`, SPEC §6.2 — the seed's term without
+//! the gradient is corrected). Using g instead of N g gives the same η.
+//! Steering rates ζ (car-like and steered platforms) are not commanded by
+//! this law and are set to 0.
+
+use nalgebra::{DMatrix, Matrix6, SymmetricEigen};
+
+use super::{Command, ControlStatus, Controller, Diagnostics};
+use crate::collision::{CollisionWorld, Obstacle};
+use crate::criteria::{Criteria, Criterion};
+use crate::error::{Error, Result};
+use crate::kinematics::Kinematics;
+use crate::model::MobileManipulator;
+use crate::task::Task;
+use crate::trajectory::Reference;
+
+/// Damping used when the exact law meets a singular J̄J̄ᵀ (μ = 0.05, SPEC §6.4).
+pub const SINGULAR_FALLBACK_MU: f64 = 0.05;
+
+/// Choice of (pseudo-)inverse.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PseudoInverse {
+    /// μ = 0; if J̄J̄ᵀ is numerically singular the cycle falls back to
+    /// μ = [`SINGULAR_FALLBACK_MU`] and reports `Damped`.
+    Exact,
+    /// Constant damping μ (same units as J̄'s singular values).
+    Damped {
+        /// μ ≥ 0.
+        mu: f64,
+    },
+    /// Variable damping on the smallest singular value (SPEC §6.4 (a)):
+    /// `μ² = (1 − (σ_min/ε_σ)²) μ_max²` if σ_min < ε_σ, else 0.
+    Adaptive {
+        /// ε_σ > 0 (default 0.05).
+        eps_sigma: f64,
+        /// μ_max ≥ 0 (default 0.05).
+        mu_max: f64,
+    },
+}
+
+/// Settings of the pseudo-inverse controller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PinvSettings {
+    /// The inverse.
+    pub pseudo_inverse: PseudoInverse,
+}
+
+impl Default for PinvSettings {
+    fn default() -> Self {
+        PinvSettings {
+            pseudo_inverse: PseudoInverse::Exact,
+        }
+    }
+}
+
+/// The closed-form global law of SPEC §6 as a [`Controller`].
+#[derive(Debug, Clone)]
+pub struct PinvController {
+    kin: Kinematics,
+    task: Task,
+    reference: Reference,
+    criteria: Criteria,
+    world: Option<CollisionWorld>,
+    settings: PinvSettings,
+    cmd: Command,
+    e: Vec<f64>,
+    b: Vec<f64>,
+    grad: Vec<f64>,
+    jt: DMatrix<f64>,
+}
+
+impl PinvController {
+    /// Builds the controller. Obstacles (possibly none) are used by an
+    /// obstacle criterion and for the distance diagnostics.
+    pub fn new(
+        robot: &MobileManipulator,
+        task: Task,
+        reference: Reference,
+        criteria: Vec<Criterion>,
+        obstacles: Vec<Obstacle>,
+        settings: PinvSettings,
+    ) -> Result<Self> {
+        reference.validate()?;
+        match settings.pseudo_inverse {
+            PseudoInverse::Exact => {}
+            PseudoInverse::Damped { mu } if mu.is_finite() && mu >= 0.0 => {}
+            PseudoInverse::Adaptive { eps_sigma, mu_max } if eps_sigma > 0.0 && mu_max >= 0.0 && mu_max.is_finite() => {
+            }
+            other => {
+                return Err(Error::param(
+                    "controller.pseudo_inverse",
+                    format!("invalid damping {other:?}"),
+                ));
+            }
+        }
+        if task.dim() > robot.n_eta() {
+            return Err(Error::param(
+                "task",
+                format!(
+                    "task dimension {} exceeds the degree of mobility Δm = {}",
+                    task.dim(),
+                    robot.n_eta()
+                ),
+            ));
+        }
+        let kin = Kinematics::new(robot);
+        let criteria = Criteria::new(criteria, &kin)?;
+        let world = if obstacles.is_empty() && robot.collision().self_pairs.is_empty() {
+            None
+        } else {
+            Some(CollisionWorld::new(robot, obstacles)?)
+        };
+        if criteria.needs_distances() && world.is_none() {
+            return Err(Error::param("criteria", "an obstacle criterion needs obstacles"));
+        }
+        let m = task.dim();
+        Ok(PinvController {
+            cmd: Command::zeros(robot, 0),
+            e: vec![0.0; m],
+            b: vec![0.0; m],
+            grad: vec![0.0; robot.n_eta()],
+            jt: DMatrix::zeros(m, robot.n_eta()),
+            kin,
+            task,
+            reference,
+            criteria,
+            world,
+            settings,
+        })
+    }
+
+    /// The kinematics at the last cycle.
+    pub fn kinematics(&self) -> &Kinematics {
+        &self.kin
+    }
+
+    /// The collision world (when obstacles or self-collision pairs exist).
+    pub fn world(&self) -> Option<&CollisionWorld> {
+        self.world.as_ref()
+    }
+
+    /// The task.
+    pub fn task(&self) -> &Task {
+        &self.task
+    }
+
+    /// The reference trajectory.
+    pub fn reference(&self) -> &Reference {
+        &self.reference
+    }
+
+    /// The task error e at the last cycle.
+    pub fn task_error(&self) -> &[f64] {
+        &self.e
+    }
+
+    /// The velocity reference b = ξ̇* + We at the last cycle.
+    pub fn velocity_reference(&self) -> &[f64] {
+        &self.b
+    }
+
+    /// The task Jacobian J̄ (m × Δm) at the last cycle.
+    pub fn task_jacobian(&self) -> &DMatrix<f64> {
+        &self.jt
+    }
+
+    /// `∇_η P` at the last cycle.
+    pub fn criterion_gradient(&self) -> &[f64] {
+        &self.grad
+    }
+
+    /// `M = J̄J̄ᵀ + μ²I` padded with the identity to 6 × 6.
+    fn gram(&self, mu2: f64) -> Matrix6<f64> {
+        let m = self.jt.nrows();
+        let mut g = Matrix6::identity();
+        for a in 0..m {
+            for c in 0..=a {
+                let s = self.jt.row(a).dot(&self.jt.row(c));
+                g[(a, c)] = s;
+                g[(c, a)] = s;
+            }
+            g[(a, a)] += mu2;
+        }
+        g
+    }
+
+    fn smallest_singular_value(&self) -> f64 {
+        let m = self.jt.nrows();
+        let mut g = self.gram(0.0);
+        let pad = (0..m).map(|i| g[(i, i)]).fold(1.0, f64::max) * 2.0;
+        for i in m..6 {
+            g[(i, i)] = pad;
+        }
+        let eig = SymmetricEigen::new(g);
+        eig.eigenvalues
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min)
+            .max(0.0)
+            .sqrt()
+    }
+
+    /// Solves `y = (J̄J̄ᵀ + μ²I)⁻¹ v` for the first m entries of `v`, in place.
+    fn solve(chol: &nalgebra::Cholesky<f64, nalgebra::U6>, v: &mut [f64]) {
+        let mut x = nalgebra::Vector6::zeros();
+        x.as_mut_slice()[..v.len()].copy_from_slice(v);
+        chol.solve_mut(&mut x);
+        v.copy_from_slice(&x.as_slice()[..v.len()]);
+    }
+
+    fn cycle(&mut self, q: &[f64], t: f64) -> Result<()> {
+        self.kin.update(q)?;
+        if let Some(w) = self.world.as_mut() {
+            w.update(&self.kin, t)?;
+        }
+        let r = self.reference.sample(t);
+        self.task.evaluate(&self.kin, &r, &mut self.e, &mut self.b);
+        self.kin.task_jacobian_into(self.task.rows(), &mut self.jt)?;
+        let p = self
+            .criteria
+            .evaluate(&mut self.kin, self.world.as_ref(), &mut self.grad)?;
+
+        // Damping and factorisation.
+        let (mut mu2, mut status) = match self.settings.pseudo_inverse {
+            PseudoInverse::Exact => (0.0, ControlStatus::Exact),
+            PseudoInverse::Damped { mu } => (mu * mu, ControlStatus::Damped { mu2: mu * mu }),
+            PseudoInverse::Adaptive { eps_sigma, mu_max } => {
+                let s = self.smallest_singular_value();
+                if s < eps_sigma {
+                    let mu2 = (1.0 - (s / eps_sigma).powi(2)) * mu_max * mu_max;
+                    (mu2, ControlStatus::Damped { mu2 })
+                } else {
+                    (0.0, ControlStatus::Exact)
+                }
+            }
+        };
+        let scale = (0..self.jt.nrows())
+            .map(|i| self.jt.row(i).norm_squared())
+            .fold(1e-300, f64::max);
+        let chol = match self.gram(mu2).cholesky() {
+            Some(c) if mu2 > 0.0 || self.smallest_singular_value().powi(2) > 1e-12 * scale => c,
+            _ => {
+                mu2 = SINGULAR_FALLBACK_MU * SINGULAR_FALLBACK_MU;
+                status = ControlStatus::Damped { mu2 };
+                self.gram(mu2)
+                    .cholesky()
+                    .ok_or_else(|| Error::param("controller", "damped Gram matrix is not positive definite"))?
+            }
+        };
+
+        // η = J̄ᵀ M⁻¹ b + g − J̄ᵀ M⁻¹ J̄ g, with g = −∇_η P.
+        let m = self.jt.nrows();
+        let n = self.jt.ncols();
+        let mut y = [0.0f64; 6];
+        for (i, yi) in y.iter_mut().enumerate().take(m) {
+            let jg: f64 = (0..n).map(|c| -self.jt[(i, c)] * self.grad[c]).sum();
+            *yi = self.b[i] - jg;
+        }
+        Self::solve(&chol, &mut y[..m]);
+        let eta = &mut self.cmd.u[..n];
+        for (c, out) in eta.iter_mut().enumerate() {
+            let mut s = -self.grad[c];
+            for (i, yi) in y.iter().enumerate().take(m) {
+                s += self.jt[(i, c)] * yi;
+            }
+            *out = s;
+        }
+        self.cmd.u[n..].iter_mut().for_each(|z| *z = 0.0);
+        if self.cmd.u.iter().any(|v| !v.is_finite()) {
+            self.cmd.u.iter_mut().for_each(|v| *v = 0.0);
+            status = ControlStatus::SafeStop;
+        }
+        let rows = self.task.rows();
+        self.cmd.status = status;
+        self.cmd.diagnostics = Diagnostics {
+            error_norm: self.e.iter().map(|v| v * v).sum::<f64>().sqrt(),
+            manipulability: self.kin.manipulability(rows),
+            arm_manipulability: self.kin.arm_manipulability(rows),
+            min_distance: self.world.as_ref().and_then(|w| w.min_distance()),
+            criterion: p,
+        };
+        Ok(())
+    }
+
+    /// `(J̄⁺, N = I − J̄⁺J̄)` at the last cycle with the given damping μ²
+    /// (allocates; for analysis and tests).
+    pub fn projector(&self, mu2: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+        let m = self.jt.nrows();
+        let n = self.jt.ncols();
+        let g = self.gram(mu2).fixed_view::<6, 6>(0, 0).into_owned();
+        let gm = DMatrix::from_fn(m, m, |i, j| g[(i, j)]);
+        let inv = gm.try_inverse().unwrap_or_else(|| DMatrix::zeros(m, m));
+        let pinv = self.jt.transpose() * inv;
+        let nproj = DMatrix::identity(n, n) - &pinv * &self.jt;
+        (pinv, nproj)
+    }
+}
+
+impl Controller for PinvController {
+    fn name(&self) -> &str {
+        "pinv"
+    }
+
+    fn robot(&self) -> &MobileManipulator {
+        self.kin.robot()
+    }
+
+    fn control(&mut self, q: &[f64], t: f64) -> Result<&Command> {
+        if !t.is_finite() {
+            return Err(Error::NonFinite {
+                what: "time t".into(),
+                index: 0,
+                value: t,
+            });
+        }
+        self.cycle(q, t)?;
+        Ok(&self.cmd)
+    }
+}

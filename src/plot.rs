@@ -1,0 +1,522 @@
+//! SVG figures of a run, written without a plotting dependency.
+//!
+//! * `topview.svg`: world x–y plane with equal axes — obstacles (their
+//!   outline at z = 0 of their frame), the platform path, the EE path and its
+//!   reference, the robot drawn at regular snapshots (platform outline and
+//!   heading, arm links through the joint origins), and the manipulability
+//!   ellipse of the (x, y) rows at each snapshot;
+//! * `timeplots.svg`: ‖e‖ (log scale), w and w_a, and the minimum obstacle
+//!   distance against time.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use nalgebra::{DMatrix, Vector3};
+
+use crate::collision::ObstacleShape;
+use crate::error::{Error, Result};
+use crate::kinematics::{Kinematics, TaskRows};
+use crate::model::PlatformShape;
+use crate::problem::Scenario;
+use crate::sim::LogRow;
+
+const COLORS: [&str; 6] = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#7f7f7f"];
+
+/// A rectangular plot area mapping data to SVG coordinates.
+struct Panel {
+    x0: f64,
+    y0: f64,
+    w: f64,
+    h: f64,
+    xr: (f64, f64),
+    yr: (f64, f64),
+    log_y: bool,
+}
+
+impl Panel {
+    fn map(&self, x: f64, y: f64) -> (f64, f64) {
+        let yv = if self.log_y { y.max(1e-300).log10() } else { y };
+        let (ya, yb) = if self.log_y {
+            (self.yr.0.log10(), self.yr.1.log10())
+        } else {
+            self.yr
+        };
+        (
+            self.x0 + (x - self.xr.0) / (self.xr.1 - self.xr.0) * self.w,
+            self.y0 + self.h - (yv - ya) / (yb - ya) * self.h,
+        )
+    }
+
+    fn polyline(&self, svg: &mut String, pts: impl Iterator<Item = (f64, f64)>, color: &str, width: f64, dash: bool) {
+        let mut d = String::new();
+        for (x, y) in pts {
+            if !(x.is_finite() && y.is_finite()) {
+                continue;
+            }
+            let (a, b) = self.map(x, y);
+            let _ = write!(d, "{a:.2},{b:.2} ");
+        }
+        let dash = if dash { " stroke-dasharray=\"6,4\"" } else { "" };
+        let _ = writeln!(
+            svg,
+            "<polyline points=\"{d}\" fill=\"none\" stroke=\"{color}\" stroke-width=\"{width}\"{dash}/>"
+        );
+    }
+
+    fn polygon(&self, svg: &mut String, pts: &[(f64, f64)], fill: &str, stroke: &str) {
+        let mut d = String::new();
+        for (x, y) in pts {
+            let (a, b) = self.map(*x, *y);
+            let _ = write!(d, "{a:.2},{b:.2} ");
+        }
+        let _ = writeln!(
+            svg,
+            "<polygon points=\"{d}\" fill=\"{fill}\" stroke=\"{stroke}\" stroke-width=\"1\"/>"
+        );
+    }
+
+    fn axes(&self, svg: &mut String, xlabel: &str, ylabel: &str, title: &str) {
+        let _ = writeln!(
+            svg,
+            "<rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"white\" stroke=\"black\"/>",
+            self.x0, self.y0, self.w, self.h
+        );
+        for v in ticks(self.xr.0, self.xr.1) {
+            let (x, _) = self.map(v, self.yr.0);
+            let yb = self.y0 + self.h;
+            let _ = writeln!(
+                svg,
+                "<line x1=\"{x:.1}\" y1=\"{yb:.1}\" x2=\"{x:.1}\" y2=\"{:.1}\" stroke=\"#ddd\"/><text x=\"{x:.1}\" y=\"{:.1}\" font-size=\"11\" text-anchor=\"middle\">{}</text>",
+                self.y0,
+                yb + 14.0,
+                fmt_tick(v)
+            );
+        }
+        let yt: Vec<f64> = if self.log_y {
+            log_ticks(self.yr.0, self.yr.1)
+        } else {
+            ticks(self.yr.0, self.yr.1)
+        };
+        for v in yt {
+            let (_, y) = self.map(self.xr.0, v);
+            let _ = writeln!(
+                svg,
+                "<line x1=\"{:.1}\" y1=\"{y:.1}\" x2=\"{:.1}\" y2=\"{y:.1}\" stroke=\"#ddd\"/><text x=\"{:.1}\" y=\"{:.1}\" font-size=\"11\" text-anchor=\"end\">{}</text>",
+                self.x0,
+                self.x0 + self.w,
+                self.x0 - 4.0,
+                y + 4.0,
+                if self.log_y {
+                    format!("1e{}", v.log10().round())
+                } else {
+                    fmt_tick(v)
+                }
+            );
+        }
+        let _ = writeln!(
+            svg,
+            "<text x=\"{:.1}\" y=\"{:.1}\" font-size=\"12\" text-anchor=\"middle\">{xlabel}</text>",
+            self.x0 + self.w / 2.0,
+            self.y0 + self.h + 30.0
+        );
+        let (cx, cy) = (self.x0 - 42.0, self.y0 + self.h / 2.0);
+        let _ = writeln!(
+            svg,
+            "<text x=\"{cx:.1}\" y=\"{cy:.1}\" font-size=\"12\" text-anchor=\"middle\" transform=\"rotate(-90 {cx:.1} {cy:.1})\">{ylabel}</text>"
+        );
+        let _ = writeln!(
+            svg,
+            "<text x=\"{:.1}\" y=\"{:.1}\" font-size=\"13\" font-weight=\"bold\" text-anchor=\"middle\">{title}</text>",
+            self.x0 + self.w / 2.0,
+            self.y0 - 8.0
+        );
+    }
+
+    fn legend(&self, svg: &mut String, entries: &[(&str, &str, bool)]) {
+        for (i, (label, color, dash)) in entries.iter().enumerate() {
+            let (x, y) = (self.x0 + 10.0, self.y0 + 16.0 + 16.0 * i as f64);
+            let dash = if *dash { " stroke-dasharray=\"6,4\"" } else { "" };
+            let _ = writeln!(
+                svg,
+                "<line x1=\"{x}\" y1=\"{y}\" x2=\"{}\" y2=\"{y}\" stroke=\"{color}\" stroke-width=\"2\"{dash}/><text x=\"{}\" y=\"{}\" font-size=\"11\">{label}</text>",
+                x + 24.0,
+                x + 30.0,
+                y + 4.0
+            );
+        }
+    }
+}
+
+fn nice_step(span: f64) -> f64 {
+    let raw = span / 6.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let f = raw / mag;
+    mag * if f < 1.5 {
+        1.0
+    } else if f < 3.5 {
+        2.0
+    } else if f < 7.5 {
+        5.0
+    } else {
+        10.0
+    }
+}
+
+fn ticks(a: f64, b: f64) -> Vec<f64> {
+    let step = nice_step(b - a);
+    let mut v = (a / step).ceil() * step;
+    let mut out = vec![];
+    while v <= b + 1e-9 * step && out.len() < 50 {
+        out.push(v);
+        v += step;
+    }
+    out
+}
+
+fn log_ticks(a: f64, b: f64) -> Vec<f64> {
+    let (lo, hi) = (a.log10().ceil() as i32, b.log10().floor() as i32);
+    let every = ((hi - lo) / 8).max(1);
+    (lo..=hi)
+        .filter(|e| (e - lo) % every == 0)
+        .map(|e| 10f64.powi(e))
+        .collect()
+}
+
+fn fmt_tick(v: f64) -> String {
+    if v.abs() < 1e-12 {
+        "0".into()
+    } else if v.abs() >= 1e4 || v.abs() < 1e-2 {
+        format!("{v:.0e}")
+    } else {
+        let s = format!("{v:.3}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    if hi - lo < 1e-9 {
+        return (lo - 0.5, hi + 0.5);
+    }
+    let pad = 0.05 * (hi - lo);
+    (lo - pad, hi + pad)
+}
+
+fn circle_pts(c: (f64, f64), r: f64) -> Vec<(f64, f64)> {
+    (0..48)
+        .map(|i| {
+            let a = i as f64 / 48.0 * std::f64::consts::TAU;
+            (c.0 + r * a.cos(), c.1 + r * a.sin())
+        })
+        .collect()
+}
+
+/// Obstacle outline in the x–y plane (world), or `None` for a half-space.
+fn obstacle_outline(shape: &ObstacleShape, pose: &crate::Transform) -> Option<Vec<(f64, f64)>> {
+    let local: Vec<Vector3<f64>> = match shape {
+        ObstacleShape::Ball { radius } => circle_pts((0.0, 0.0), *radius)
+            .into_iter()
+            .map(|(x, y)| Vector3::new(x, y, 0.0))
+            .collect(),
+        ObstacleShape::Cylinder { radius, .. } | ObstacleShape::Capsule { radius, .. } => {
+            circle_pts((0.0, 0.0), *radius)
+                .into_iter()
+                .map(|(x, y)| Vector3::new(x, y, 0.0))
+                .collect()
+        }
+        ObstacleShape::Cuboid { half_extents: h } => vec![
+            Vector3::new(-h[0], -h[1], 0.0),
+            Vector3::new(h[0], -h[1], 0.0),
+            Vector3::new(h[0], h[1], 0.0),
+            Vector3::new(-h[0], h[1], 0.0),
+        ],
+        ObstacleShape::ConvexPolyhedron { points } => {
+            let mut p: Vec<(f64, f64)> = points.iter().map(|p| (p[0], p[1])).collect();
+            p.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+            hull(&p).into_iter().map(|(x, y)| Vector3::new(x, y, 0.0)).collect()
+        }
+        ObstacleShape::HalfSpace { .. } => return None,
+    };
+    Some(
+        local
+            .iter()
+            .map(|p| {
+                let w = pose * nalgebra::Point3::from(*p);
+                (w.x, w.y)
+            })
+            .collect(),
+    )
+}
+
+/// Monotone-chain convex hull of sorted points.
+fn hull(p: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0);
+    let mut lower: Vec<(f64, f64)> = vec![];
+    for &q in p {
+        while lower.len() >= 2 && cross(lower[lower.len() - 2], lower[lower.len() - 1], q) <= 0.0 {
+            lower.pop();
+        }
+        lower.push(q);
+    }
+    let mut upper: Vec<(f64, f64)> = vec![];
+    for &q in p.iter().rev() {
+        while upper.len() >= 2 && cross(upper[upper.len() - 2], upper[upper.len() - 1], q) <= 0.0 {
+            upper.pop();
+        }
+        upper.push(q);
+    }
+    lower.pop();
+    upper.pop();
+    lower.extend(upper);
+    lower
+}
+
+fn write(path: &Path, svg: String) -> Result<()> {
+    std::fs::write(path, svg).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Writes `topview.svg` and `timeplots.svg` for the logged rows.
+pub fn write_figures(scenario: &Scenario, rows: &[LogRow], dir: &Path) -> Result<()> {
+    if rows.is_empty() {
+        return Ok(());
+    }
+    write(&dir.join("topview.svg"), topview(scenario, rows)?)?;
+    write(&dir.join("timeplots.svg"), timeplots(scenario, rows))
+}
+
+fn topview(scenario: &Scenario, rows: &[LogRow]) -> Result<String> {
+    let robot = &scenario.robot;
+    let mut kin = Kinematics::new(robot);
+    let has_posture = robot.platform().posture_dim() == 3;
+    let duration = rows.last().map_or(1.0, |r| r.t).max(1e-9);
+    let n_snap = 10usize;
+    let snaps: Vec<usize> = (0..=n_snap).map(|i| ((rows.len() - 1) * i) / n_snap).collect();
+    // Collect paths.
+    let mut ee = vec![];
+    let mut base = vec![];
+    let mut reference = vec![];
+    for r in rows {
+        kin.update(&r.q)?;
+        let p = kin.ee_pose().translation.vector;
+        ee.push((p.x, p.y));
+        let b = kin.platform_pose().translation.vector;
+        base.push((b.x, b.y));
+        let s = scenario.reference.sample(r.t);
+        reference.push((s.position.x, s.position.y));
+    }
+    let mut xs: Vec<f64> = ee.iter().chain(&base).chain(&reference).map(|p| p.0).collect();
+    let mut ys: Vec<f64> = ee.iter().chain(&base).chain(&reference).map(|p| p.1).collect();
+    let outlines: Vec<Vec<(f64, f64)>> = scenario
+        .obstacles
+        .iter()
+        .filter_map(|o| obstacle_outline(&o.shape, &o.pose))
+        .collect();
+    for o in &outlines {
+        xs.extend(o.iter().map(|p| p.0));
+        ys.extend(o.iter().map(|p| p.1));
+    }
+    let (mut xr, mut yr) = (range(xs.into_iter()), range(ys.into_iter()));
+    let margin = 0.4;
+    xr = (xr.0 - margin, xr.1 + margin);
+    yr = (yr.0 - margin, yr.1 + margin);
+    // Equal aspect ratio inside a 900 × 600 area.
+    let (wmax, hmax) = (860.0, 520.0);
+    let scale = (wmax / (xr.1 - xr.0)).min(hmax / (yr.1 - yr.0));
+    let (w, h) = ((xr.1 - xr.0) * scale, (yr.1 - yr.0) * scale);
+    let panel = Panel {
+        x0: 70.0,
+        y0: 40.0,
+        w,
+        h,
+        xr,
+        yr,
+        log_y: false,
+    };
+    let mut svg = String::new();
+    let _ = writeln!(
+        svg,
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{:.0}\" height=\"{:.0}\" font-family=\"sans-serif\">",
+        w + 100.0,
+        h + 90.0
+    );
+    panel.axes(&mut svg, "x [m]", "y [m]", &format!("{} — top view", scenario.name));
+    for o in &outlines {
+        panel.polygon(&mut svg, o, "#bbbbbb", "#555555");
+    }
+    // Snapshots: platform outline + heading, arm links, manipulability ellipse.
+    let mut jxy = DMatrix::zeros(2, robot.n_eta());
+    for (k, &i) in snaps.iter().enumerate() {
+        kin.update(&rows[i].q)?;
+        let shade = 0.25 + 0.75 * (rows[i].t / duration);
+        let color = format!("rgba(60,60,60,{shade:.2})");
+        if has_posture {
+            let pp = kin.platform_pose();
+            let (c, theta) = (pp.translation.vector, rows[i].q[2]);
+            let outline: Vec<(f64, f64)> = match robot.collision().platform {
+                Some(PlatformShape::Box {
+                    half_extents: he,
+                    center,
+                }) => [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+                    .iter()
+                    .map(|(sx, sy)| {
+                        let p = pp * nalgebra::Point3::new(center.x + sx * he.x, center.y + sy * he.y, 0.0);
+                        (p.x, p.y)
+                    })
+                    .collect(),
+                Some(PlatformShape::Cylinder { radius, center, .. }) => {
+                    let p = pp * nalgebra::Point3::new(center.x, center.y, 0.0);
+                    circle_pts((p.x, p.y), radius)
+                }
+                None => circle_pts((c.x, c.y), 0.1),
+            };
+            panel.polygon(&mut svg, &outline, "none", &color);
+            let tip = (c.x + 0.25 * theta.cos(), c.y + 0.25 * theta.sin());
+            panel.polyline(&mut svg, [(c.x, c.y), tip].into_iter(), &color, 1.5, false);
+        }
+        let mut chain = vec![];
+        let base_t = kin.link_frame(0).map(|f| f.translation.vector).unwrap_or_default();
+        chain.push((base_t.x, base_t.y));
+        for j in 0..robot.arm().dof() {
+            if let Some((_, o)) = kin.joint_axis(j) {
+                chain.push((o.x, o.y));
+            }
+        }
+        let p = kin.ee_pose().translation.vector;
+        chain.push((p.x, p.y));
+        panel.polyline(&mut svg, chain.into_iter(), &color, 2.0, false);
+        // Manipulability ellipse of the (x, y) rows: J̄_xy = U Σ Vᵀ, semi-axes σ_i u_i (scaled).
+        kin.task_jacobian_into(TaskRows::PlanarPosition, &mut jxy)?;
+        let svd = (&jxy * jxy.transpose()).symmetric_eigen();
+        let pts: Vec<(f64, f64)> = (0..48)
+            .map(|s| {
+                let a = s as f64 / 48.0 * std::f64::consts::TAU;
+                let mut v = (0.0, 0.0);
+                for e in 0..2 {
+                    let sig = svd.eigenvalues[e].max(0.0).sqrt() * 0.15;
+                    let u = svd.eigenvectors.column(e);
+                    let f = if e == 0 { a.cos() } else { a.sin() };
+                    v.0 += sig * f * u[0];
+                    v.1 += sig * f * u[1];
+                }
+                (p.x + v.0, p.y + v.1)
+            })
+            .collect();
+        panel.polygon(&mut svg, &pts, "none", COLORS[2]);
+        let _ = k;
+    }
+    panel.polyline(&mut svg, reference.iter().copied(), COLORS[1], 2.0, true);
+    panel.polyline(&mut svg, ee.iter().copied(), COLORS[0], 1.5, false);
+    if has_posture {
+        panel.polyline(&mut svg, base.iter().copied(), COLORS[3], 1.5, false);
+    }
+    panel.legend(
+        &mut svg,
+        &[
+            ("EE reference", COLORS[1], true),
+            ("EE path", COLORS[0], false),
+            ("platform path (O')", COLORS[3], false),
+            ("manipulability ellipse ×0.15", COLORS[2], false),
+            ("robot snapshots (darker = later)", "#555555", false),
+        ],
+    );
+    svg.push_str("</svg>\n");
+    Ok(svg)
+}
+
+fn timeplots(scenario: &Scenario, rows: &[LogRow]) -> String {
+    let t_end = rows.last().map_or(1.0, |r| r.t).max(1e-9);
+    let has_dist = rows.iter().any(|r| r.min_distance.is_some());
+    let n_panels = if has_dist { 3 } else { 2 };
+    let (pw, ph) = (760.0, 200.0);
+    let mut svg = String::new();
+    let _ = writeln!(
+        svg,
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"900\" height=\"{:.0}\" font-family=\"sans-serif\">",
+        40.0 + n_panels as f64 * (ph + 70.0)
+    );
+    let mk = |i: usize, yr: (f64, f64), log_y: bool| Panel {
+        x0: 90.0,
+        y0: 40.0 + i as f64 * (ph + 70.0),
+        w: pw,
+        h: ph,
+        xr: (0.0, t_end),
+        yr,
+        log_y,
+    };
+    // ‖e‖, log scale.
+    let emax = rows.iter().map(|r| r.error_norm).fold(1e-16, f64::max);
+    let emin = rows
+        .iter()
+        .map(|r| r.error_norm)
+        .filter(|v| *v > 0.0)
+        .fold(emax, f64::min);
+    let lo = 10f64.powf(emin.max(1e-16).log10().floor());
+    let hi = 10f64.powf(emax.log10().ceil()).max(lo * 10.0);
+    let p = mk(0, (lo, hi), true);
+    p.axes(&mut svg, "t [s]", "‖e‖", &format!("{} — tracking error", scenario.name));
+    p.polyline(
+        &mut svg,
+        rows.iter().map(|r| (r.t, r.error_norm.max(lo))),
+        COLORS[0],
+        1.5,
+        false,
+    );
+    // w and w_a.
+    let yr = range(
+        rows.iter()
+            .flat_map(|r| [r.manipulability, r.arm_manipulability])
+            .chain([0.0]),
+    );
+    let p = mk(1, yr, false);
+    p.axes(&mut svg, "t [s]", "manipulability", "manipulability on the task rows");
+    p.polyline(
+        &mut svg,
+        rows.iter().map(|r| (r.t, r.manipulability)),
+        COLORS[0],
+        1.5,
+        false,
+    );
+    p.polyline(
+        &mut svg,
+        rows.iter().map(|r| (r.t, r.arm_manipulability)),
+        COLORS[3],
+        1.5,
+        false,
+    );
+    p.legend(
+        &mut svg,
+        &[
+            ("w (whole system)", COLORS[0], false),
+            ("w_a (arm only)", COLORS[3], false),
+        ],
+    );
+    if has_dist {
+        let yr = range(rows.iter().filter_map(|r| r.min_distance).chain([0.0]));
+        let p = mk(2, yr, false);
+        p.axes(&mut svg, "t [s]", "d_min [m]", "minimum robot–obstacle distance");
+        p.polyline(&mut svg, [(0.0, 0.0), (t_end, 0.0)].into_iter(), COLORS[1], 1.0, true);
+        p.polyline(
+            &mut svg,
+            rows.iter().filter_map(|r| r.min_distance.map(|d| (r.t, d))),
+            COLORS[0],
+            1.5,
+            false,
+        );
+        p.legend(
+            &mut svg,
+            &[("d_min", COLORS[0], false), ("contact (d = 0)", COLORS[1], true)],
+        );
+    }
+    svg.push_str("</svg>\n");
+    svg
+}

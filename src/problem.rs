@@ -1,0 +1,773 @@
+//! Scenario files (TOML, unknown keys rejected), validated into a
+//! [`Scenario`] that can build its controller and run.
+//!
+//! ```toml
+//! name = "G0"
+//! robot = "robots/pmm2r.toml"          # path relative to this file, or an inline [robot] table
+//! [initial]
+//! q = [0.0, 0.0, 0.0, 0.7853981633974483, 1.5707963267948966]
+//! [task]
+//! kind = "planar_position"             # position | pose | planar | planar_position
+//! gain = 2.0                           # W (1/s): one value or one per position row
+//! orientation_gain = 2.0               # k_o (1/s) for pose / planar angle rows
+//! [trajectory]
+//! kind = "line"                        # line | circle | waypoints | constant
+//! start = [0.2, 0.8, 0.0]
+//! end = [3.2, 0.8, 0.0]
+//! duration = 20.0
+//! time_law = "quintic"                 # linear | quintic
+//! orientation = { kind = "constant", rpy = [0.0, 0.0, 0.0] }   # or kind = "slerp", from, to, duration
+//! [controller]
+//! kind = "pinv"
+//! pseudo_inverse = "exact"             # exact | damped (damping = μ) | adaptive (eps_sigma, mu_max)
+//! [[controller.criteria]]
+//! kind = "joint_centering"             # joint_centering | manipulability | obstacle
+//! gain = 1.0
+//! [simulation]
+//! dt = 0.01
+//! duration = 24.0
+//! integrator = "rk4"                   # rk4 | zoh
+//! [[obstacles]]
+//! shape = "cylinder"                   # ball | cuboid | capsule | cylinder | convex | half_space
+//! radius = 0.1
+//! height = 2.0
+//! xyz = [1.5, -0.25, 0.0]
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Rotation3, Vector3};
+use serde::Deserialize;
+
+use crate::collision::{CollisionWorld, Obstacle, ObstacleShape};
+use crate::control::{Controller, PinvController, PinvSettings, PseudoInverse};
+use crate::criteria::{Criterion, CriterionKind};
+use crate::error::{Error, Result};
+use crate::kinematics::TaskRows;
+use crate::manipulability::Measure;
+use crate::math::transform_from_xyz_rpy;
+use crate::model::MobileManipulator;
+use crate::robot_file::RobotFile;
+use crate::sim::{Integrator, Monitor, SimSettings};
+use crate::task::Task;
+use crate::trajectory::{OrientationPath, PositionPath, Reference, TimeLaw};
+
+/// A number or a list of numbers.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum Gain {
+    /// One value for every row.
+    Scalar(f64),
+    /// One value per row.
+    Vector(Vec<f64>),
+}
+
+impl Gain {
+    fn values(&self) -> Vec<f64> {
+        match self {
+            Gain::Scalar(v) => vec![*v],
+            Gain::Vector(v) => v.clone(),
+        }
+    }
+}
+
+/// `[initial]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialSpec {
+    /// Initial configuration q.
+    pub q: Vec<f64>,
+}
+
+/// `[task]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSpec {
+    /// Row selection.
+    pub kind: TaskKind,
+    /// W (1/s).
+    pub gain: Gain,
+    /// k_o (1/s); default: the first position gain.
+    pub orientation_gain: Option<f64>,
+}
+
+/// Task kinds of the files.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum TaskKind {
+    /// EE position (3 rows).
+    Position,
+    /// EE pose (6 rows).
+    Pose,
+    /// Planar (x, y, φ).
+    Planar,
+    /// Planar (x, y).
+    PlanarPosition,
+}
+
+impl TaskKind {
+    fn rows(self) -> TaskRows {
+        match self {
+            TaskKind::Position => TaskRows::Position,
+            TaskKind::Pose => TaskRows::Pose,
+            TaskKind::Planar => TaskRows::Planar,
+            TaskKind::PlanarPosition => TaskRows::PlanarPosition,
+        }
+    }
+}
+
+/// Time laws of the files.
+#[derive(Debug, Clone, Copy, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum TimeLawSpec {
+    /// Constant velocity.
+    #[default]
+    Linear,
+    /// Quintic polynomial.
+    Quintic,
+}
+
+impl From<TimeLawSpec> for TimeLaw {
+    fn from(t: TimeLawSpec) -> Self {
+        match t {
+            TimeLawSpec::Linear => TimeLaw::Linear,
+            TimeLawSpec::Quintic => TimeLaw::Quintic,
+        }
+    }
+}
+
+/// `orientation = { … }` inside `[trajectory]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum OrientationSpec {
+    /// Constant orientation (URDF rpy, rad).
+    Constant {
+        /// Roll, pitch, yaw.
+        rpy: [f64; 3],
+    },
+    /// Slerp from `from` to `to` (rpy) over `duration` starting at `start_time`.
+    Slerp {
+        /// Start rpy.
+        from: [f64; 3],
+        /// End rpy.
+        to: [f64; 3],
+        /// Duration, s.
+        duration: f64,
+        /// Start time, s.
+        #[serde(default)]
+        start_time: f64,
+        /// Time law.
+        #[serde(default)]
+        time_law: TimeLawSpec,
+    },
+}
+
+/// `[trajectory]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum TrajectorySpec {
+    /// A fixed point.
+    Constant {
+        /// The point, m.
+        point: [f64; 3],
+        /// Orientation law (default: identity).
+        orientation: Option<OrientationSpec>,
+    },
+    /// Straight line.
+    Line {
+        /// Start, m.
+        start: [f64; 3],
+        /// End, m.
+        end: [f64; 3],
+        /// Duration, s.
+        duration: f64,
+        /// Start time, s.
+        #[serde(default)]
+        start_time: f64,
+        /// Time law.
+        #[serde(default)]
+        time_law: TimeLawSpec,
+        /// Orientation law.
+        orientation: Option<OrientationSpec>,
+    },
+    /// Circle.
+    Circle {
+        /// Centre, m.
+        center: [f64; 3],
+        /// Radius, m.
+        radius: f64,
+        /// Period, s.
+        period: f64,
+        /// Plane normal (default z).
+        normal: Option<[f64; 3]>,
+        /// Start angle, rad.
+        #[serde(default)]
+        phase: f64,
+        /// Orientation law.
+        orientation: Option<OrientationSpec>,
+    },
+    /// Piecewise straight segments.
+    Waypoints {
+        /// Points, m.
+        points: Vec<[f64; 3]>,
+        /// Times, s.
+        times: Vec<f64>,
+        /// Time law of each segment.
+        #[serde(default)]
+        time_law: TimeLawSpec,
+        /// Orientation law.
+        orientation: Option<OrientationSpec>,
+    },
+}
+
+/// `[[controller.criteria]]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum CriterionSpec {
+    /// Joint centring.
+    JointCentering {
+        /// Weight k.
+        gain: f64,
+        /// q̄ (default: the initial arm configuration).
+        target: Option<Vec<f64>>,
+        /// Δ (default 1 for every joint).
+        range: Option<Vec<f64>>,
+    },
+    /// Manipulability.
+    Manipulability {
+        /// Weight k.
+        gain: f64,
+        /// whole | arm | product (default whole).
+        #[serde(default)]
+        measure: MeasureSpec,
+        /// Rows (default: the task rows).
+        rows: Option<TaskKind>,
+    },
+    /// Obstacle potential.
+    Obstacle {
+        /// Weight k.
+        gain: f64,
+        /// d_0, m.
+        influence_distance: f64,
+    },
+}
+
+/// Manipulability measures of the files.
+#[derive(Debug, Clone, Copy, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum MeasureSpec {
+    /// w.
+    #[default]
+    Whole,
+    /// w_a.
+    Arm,
+    /// w·w_a.
+    Product,
+}
+
+/// Pseudo-inverse choices of the files.
+#[derive(Debug, Clone, Copy, Deserialize, Default, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum PinvKind {
+    /// μ = 0.
+    #[default]
+    Exact,
+    /// Constant μ = `damping`.
+    Damped,
+    /// Variable damping (eps_sigma, mu_max).
+    Adaptive,
+}
+
+/// Controller kinds of the files.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    /// The pseudo-inverse law.
+    Pinv,
+}
+
+/// `[controller]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// Which controller.
+    pub kind: ControllerKind,
+    /// Inverse used by `pinv`.
+    #[serde(default)]
+    pub pseudo_inverse: PinvKind,
+    /// μ for `damped`.
+    pub damping: Option<f64>,
+    /// ε_σ for `adaptive` (default 0.05).
+    pub eps_sigma: Option<f64>,
+    /// μ_max for `adaptive` (default 0.05).
+    pub mu_max: Option<f64>,
+    /// Null-space criteria (weighted sum).
+    #[serde(default)]
+    pub criteria: Vec<CriterionSpec>,
+}
+
+/// `[simulation]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationSpec {
+    /// Time step, s.
+    pub dt: f64,
+    /// Duration, s.
+    pub duration: f64,
+    /// rk4 | zoh (default rk4).
+    #[serde(default)]
+    pub integrator: IntegratorSpec,
+}
+
+/// Integrators of the files.
+#[derive(Debug, Clone, Copy, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum IntegratorSpec {
+    /// RK4, continuous feedback.
+    #[default]
+    Rk4,
+    /// Zero-order hold.
+    Zoh,
+}
+
+/// Obstacle shapes of the files.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ShapeKind {
+    /// Sphere (`radius`).
+    Ball,
+    /// Box (`half_extents`).
+    Cuboid,
+    /// Capsule along z (`radius`, `height` of the core segment).
+    Capsule,
+    /// Cylinder along z (`radius`, `height`).
+    Cylinder,
+    /// Convex hull (`points`).
+    Convex,
+    /// Half-space `{nᵀx ≤ 0}` (`normal`, outward).
+    HalfSpace,
+}
+
+/// `[[obstacles]]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSpec {
+    /// Name (default `obstacle{i}`).
+    pub name: Option<String>,
+    /// Shape kind.
+    pub shape: ShapeKind,
+    /// Radius, m.
+    pub radius: Option<f64>,
+    /// Full height, m.
+    pub height: Option<f64>,
+    /// Half extents, m.
+    pub half_extents: Option<[f64; 3]>,
+    /// Hull points, m.
+    pub points: Option<Vec<[f64; 3]>>,
+    /// Outward normal.
+    pub normal: Option<[f64; 3]>,
+    /// Position at t = 0, m.
+    #[serde(default)]
+    pub xyz: [f64; 3],
+    /// Orientation (URDF rpy), rad.
+    #[serde(default)]
+    pub rpy: [f64; 3],
+    /// Constant velocity, m/s.
+    #[serde(default)]
+    pub velocity: [f64; 3],
+}
+
+/// The top level of a scenario file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// Scenario name (default: file stem).
+    pub name: Option<String>,
+    /// Free-form description.
+    pub description: Option<String>,
+    /// Robot file path or inline table.
+    pub robot: toml::Value,
+    /// Initial state.
+    pub initial: InitialSpec,
+    /// Task.
+    pub task: TaskSpec,
+    /// Reference.
+    pub trajectory: TrajectorySpec,
+    /// Controller.
+    pub controller: ControllerSpec,
+    /// Simulation.
+    pub simulation: SimulationSpec,
+    /// Obstacles.
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleSpec>,
+}
+
+/// A validated scenario.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    /// Name.
+    pub name: String,
+    /// Description.
+    pub description: String,
+    /// The robot.
+    pub robot: MobileManipulator,
+    /// Initial configuration.
+    pub q0: Vec<f64>,
+    /// The task.
+    pub task: Task,
+    /// The reference.
+    pub reference: Reference,
+    /// Controller settings as written.
+    pub controller: ControllerSpec,
+    /// Criteria, resolved.
+    pub criteria: Vec<Criterion>,
+    /// Simulation settings.
+    pub simulation: SimSettings,
+    /// Obstacles.
+    pub obstacles: Vec<Obstacle>,
+}
+
+/// Scenarios compiled into the binary: `(name, TOML text)`.
+pub const BUILTIN_SCENARIOS: &[(&str, &str)] = &[("blackboard", include_str!("../problems/g0_blackboard.toml"))];
+
+fn rpy_matrix(rpy: [f64; 3]) -> nalgebra::Matrix3<f64> {
+    *Rotation3::from_euler_angles(rpy[0], rpy[1], rpy[2]).matrix()
+}
+
+fn orientation(spec: &Option<OrientationSpec>) -> OrientationPath {
+    match spec {
+        None => OrientationPath::Constant {
+            rotation: nalgebra::Matrix3::identity(),
+        },
+        Some(OrientationSpec::Constant { rpy }) => OrientationPath::Constant {
+            rotation: rpy_matrix(*rpy),
+        },
+        Some(OrientationSpec::Slerp {
+            from,
+            to,
+            duration,
+            start_time,
+            time_law,
+        }) => OrientationPath::Slerp {
+            from: rpy_matrix(*from),
+            to: rpy_matrix(*to),
+            start_time: *start_time,
+            duration: *duration,
+            time_law: (*time_law).into(),
+        },
+    }
+}
+
+fn need<T: Clone>(v: &Option<T>, what: &str, i: usize, shape: ShapeKind) -> Result<T> {
+    v.clone().ok_or_else(|| {
+        Error::param(
+            format!("obstacles[{i}].{what}"),
+            format!("required for shape {shape:?}"),
+        )
+    })
+}
+
+impl ObstacleSpec {
+    fn build(&self, i: usize) -> Result<Obstacle> {
+        let unused = |what: &str, present: bool| {
+            if present {
+                Err(Error::param(
+                    format!("obstacles[{i}].{what}"),
+                    format!("does not apply to shape {:?}", self.shape),
+                ))
+            } else {
+                Ok(())
+            }
+        };
+        let s = self.shape;
+        let shape = match s {
+            ShapeKind::Ball => {
+                unused("height", self.height.is_some())?;
+                ObstacleShape::Ball {
+                    radius: need(&self.radius, "radius", i, s)?,
+                }
+            }
+            ShapeKind::Cuboid => ObstacleShape::Cuboid {
+                half_extents: need(&self.half_extents, "half_extents", i, s)?,
+            },
+            ShapeKind::Capsule => ObstacleShape::Capsule {
+                half_height: need(&self.height, "height", i, s)? / 2.0,
+                radius: need(&self.radius, "radius", i, s)?,
+            },
+            ShapeKind::Cylinder => ObstacleShape::Cylinder {
+                half_height: need(&self.height, "height", i, s)? / 2.0,
+                radius: need(&self.radius, "radius", i, s)?,
+            },
+            ShapeKind::Convex => ObstacleShape::ConvexPolyhedron {
+                points: need(&self.points, "points", i, s)?,
+            },
+            ShapeKind::HalfSpace => ObstacleShape::HalfSpace {
+                normal: need(&self.normal, "normal", i, s)?,
+            },
+        };
+        let mut o = Obstacle::new(
+            self.name.clone().unwrap_or_else(|| format!("obstacle{i}")),
+            shape,
+            transform_from_xyz_rpy(self.xyz, self.rpy),
+        );
+        o.velocity = Vector3::from(self.velocity);
+        o.validate()?;
+        Ok(o)
+    }
+}
+
+fn load_robot_value(value: &toml::Value, dir: &Path) -> Result<MobileManipulator> {
+    match value {
+        toml::Value::String(p) => {
+            let path = dir.join(p);
+            if path.exists() {
+                return MobileManipulator::from_file(&path);
+            }
+            // Built-in robots by file stem (for the embedded scenarios).
+            let stem = Path::new(p)
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            crate::robot_file::load_robot(&stem).map_err(|_| Error::Io {
+                path,
+                source: std::io::Error::new(std::io::ErrorKind::NotFound, "robot file not found"),
+            })
+        }
+        toml::Value::Table(_) => {
+            let file: RobotFile = value.clone().try_into().map_err(|e: toml::de::Error| Error::Parse {
+                path: "<scenario [robot] table>".into(),
+                message: e.to_string(),
+            })?;
+            MobileManipulator::from_robot_file(&file, dir, "robot")
+        }
+        other => Err(Error::param(
+            "robot",
+            format!("must be a path or a table, got {}", other.type_str()),
+        )),
+    }
+}
+
+impl Scenario {
+    /// Loads and validates a scenario file.
+    pub fn from_file(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let dir = path
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from("."));
+        let stem = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        Self::from_toml_str(&text, &dir, path, &stem)
+    }
+
+    /// Loads a built-in scenario by name (see [`BUILTIN_SCENARIOS`]).
+    pub fn builtin(name: &str) -> Result<Self> {
+        let (_, text) = BUILTIN_SCENARIOS.iter().find(|(n, _)| *n == name).ok_or_else(|| {
+            Error::param(
+                "scenario",
+                format!(
+                    "no built-in scenario '{name}' (built-ins: {})",
+                    BUILTIN_SCENARIOS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+                ),
+            )
+        })?;
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("problems");
+        let dir = if dir.exists() { dir } else { PathBuf::from(".") };
+        Self::from_toml_str(text, &dir, Path::new(&format!("<builtin:{name}>")), name)
+    }
+
+    /// Parses a scenario held in memory; `dir` resolves relative paths.
+    pub fn from_toml_str(text: &str, dir: &Path, display: &Path, default_name: &str) -> Result<Self> {
+        let file: ScenarioFile = toml::from_str(text).map_err(|e| Error::Parse {
+            path: display.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let robot = load_robot_value(&file.robot, dir)?;
+        robot.check_q(&file.initial.q).map_err(|e| match e {
+            Error::DimensionMismatch { expected, got, .. } => Error::DimensionMismatch {
+                what: format!("initial.q (layout: {})", robot.q_names().join(", ")),
+                expected,
+                got,
+            },
+            other => other,
+        })?;
+        let gains = file.task.gain.values();
+        let ko = file
+            .task
+            .orientation_gain
+            .unwrap_or(gains.first().copied().unwrap_or(1.0));
+        let task = Task::new(file.task.kind.rows(), &gains, ko)?;
+        let reference = match &file.trajectory {
+            TrajectorySpec::Constant { point, orientation: o } => Reference {
+                position: PositionPath::Constant {
+                    point: Vector3::from(*point),
+                },
+                orientation: orientation(o),
+            },
+            TrajectorySpec::Line {
+                start,
+                end,
+                duration,
+                start_time,
+                time_law,
+                orientation: o,
+            } => Reference {
+                position: PositionPath::Line {
+                    start: Vector3::from(*start),
+                    end: Vector3::from(*end),
+                    start_time: *start_time,
+                    duration: *duration,
+                    time_law: (*time_law).into(),
+                },
+                orientation: orientation(o),
+            },
+            TrajectorySpec::Circle {
+                center,
+                radius,
+                period,
+                normal,
+                phase,
+                orientation: o,
+            } => Reference {
+                position: PositionPath::circle(
+                    Vector3::from(*center),
+                    *radius,
+                    Vector3::from(normal.unwrap_or([0.0, 0.0, 1.0])),
+                    *period,
+                    *phase,
+                )?,
+                orientation: orientation(o),
+            },
+            TrajectorySpec::Waypoints {
+                points,
+                times,
+                time_law,
+                orientation: o,
+            } => Reference {
+                position: PositionPath::Waypoints {
+                    points: points.iter().map(|p| Vector3::from(*p)).collect(),
+                    times: times.clone(),
+                    time_law: (*time_law).into(),
+                },
+                orientation: orientation(o),
+            },
+        };
+        reference.validate()?;
+        let na = robot.arm().dof();
+        let ao = robot.arm_offset();
+        let criteria = file
+            .controller
+            .criteria
+            .iter()
+            .map(|c| match c {
+                CriterionSpec::JointCentering { gain, target, range } => Ok(Criterion {
+                    gain: *gain,
+                    kind: CriterionKind::JointCentering {
+                        target: target.clone().unwrap_or_else(|| file.initial.q[ao..].to_vec()),
+                        range: range.clone().unwrap_or_else(|| vec![1.0; na]),
+                    },
+                }),
+                CriterionSpec::Manipulability { gain, measure, rows } => Ok(Criterion {
+                    gain: *gain,
+                    kind: CriterionKind::Manipulability {
+                        measure: match measure {
+                            MeasureSpec::Whole => Measure::Whole,
+                            MeasureSpec::Arm => Measure::Arm,
+                            MeasureSpec::Product => Measure::Product,
+                        },
+                        rows: rows.map(TaskKind::rows).unwrap_or(task.rows()),
+                    },
+                }),
+                CriterionSpec::Obstacle {
+                    gain,
+                    influence_distance,
+                } => Ok(Criterion {
+                    gain: *gain,
+                    kind: CriterionKind::ObstaclePotential {
+                        influence_distance: *influence_distance,
+                    },
+                }),
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let simulation = SimSettings {
+            dt: file.simulation.dt,
+            duration: file.simulation.duration,
+            integrator: match file.simulation.integrator {
+                IntegratorSpec::Rk4 => Integrator::Rk4,
+                IntegratorSpec::Zoh => Integrator::Zoh,
+            },
+        };
+        simulation.validate()?;
+        let obstacles = file
+            .obstacles
+            .iter()
+            .enumerate()
+            .map(|(i, o)| o.build(i))
+            .collect::<Result<Vec<_>>>()?;
+        let scenario = Scenario {
+            name: file.name.clone().unwrap_or_else(|| default_name.to_string()),
+            description: file.description.clone().unwrap_or_default(),
+            robot,
+            q0: file.initial.q.clone(),
+            task,
+            reference,
+            controller: file.controller.clone(),
+            criteria,
+            simulation,
+            obstacles,
+        };
+        // Build once so that every controller-level error surfaces at load time.
+        scenario.controller()?;
+        Ok(scenario)
+    }
+
+    /// Builds the scenario's controller.
+    pub fn controller(&self) -> Result<Box<dyn Controller>> {
+        match self.controller.kind {
+            ControllerKind::Pinv => {
+                let c = &self.controller;
+                let pseudo_inverse = match c.pseudo_inverse {
+                    PinvKind::Exact => PseudoInverse::Exact,
+                    PinvKind::Damped => PseudoInverse::Damped {
+                        mu: c.damping.ok_or_else(|| {
+                            Error::param("controller.damping", "required with pseudo_inverse = \"damped\"")
+                        })?,
+                    },
+                    PinvKind::Adaptive => PseudoInverse::Adaptive {
+                        eps_sigma: c.eps_sigma.unwrap_or(0.05),
+                        mu_max: c.mu_max.unwrap_or(0.05),
+                    },
+                };
+                Ok(Box::new(PinvController::new(
+                    &self.robot,
+                    self.task.clone(),
+                    self.reference.clone(),
+                    self.criteria.clone(),
+                    self.obstacles.clone(),
+                    PinvSettings { pseudo_inverse },
+                )?))
+            }
+        }
+    }
+
+    /// A monitor (independent evaluation of logged quantities) for this scenario.
+    pub fn monitor(&self) -> Result<Monitor> {
+        let world = if self.obstacles.is_empty() && self.robot.collision().self_pairs.is_empty() {
+            None
+        } else {
+            Some(CollisionWorld::new(&self.robot, self.obstacles.clone())?)
+        };
+        Ok(Monitor::new(
+            &self.robot,
+            self.task.clone(),
+            self.reference.clone(),
+            world,
+        ))
+    }
+}

@@ -1,0 +1,142 @@
+//! Running a scenario to files: `trajectory.csv`, `summary.json` and the
+//! figures (used by `tandem run`).
+//!
+//! The CSV has one row per step and a header naming every column:
+//! `t`, `q_<name>` (configuration), `u_<name>` (command η then ζ),
+//! `xi_<c>` / `xi_ref_<c>` (task location and reference), `error_norm`,
+//! `manipulability`, `arm_manipulability`, `min_distance` (m, empty without
+//! obstacles), `min_joint_margin`, `nonholonomic_residual` (m/s), `status`,
+//! `cycle_us`. Rows are written as they are produced, so a run that stops on
+//! an error keeps its log.
+
+use std::fs::File;
+use std::io::{BufWriter, IsTerminal, Write};
+use std::path::Path;
+
+use crate::error::{Error, Result};
+use crate::problem::Scenario;
+use crate::sim::{LogRow, SimOutcome, Summary, simulate};
+
+fn io_err(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
+    move |source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// The CSV header for a scenario.
+pub fn csv_header(scenario: &Scenario, xi_names: &[&str]) -> String {
+    let robot = &scenario.robot;
+    let mut cols: Vec<String> = vec!["t".into()];
+    cols.extend(robot.q_names().iter().map(|n| format!("q_{n}")));
+    cols.extend(robot.eta_names().iter().map(|n| format!("u_{n}")));
+    cols.extend((0..robot.platform().steerability()).map(|i| format!("u_zeta_{}", i + 1)));
+    cols.extend(xi_names.iter().map(|n| format!("xi_{n}")));
+    cols.extend(xi_names.iter().map(|n| format!("xi_ref_{n}")));
+    cols.extend(
+        [
+            "error_norm",
+            "manipulability",
+            "arm_manipulability",
+            "min_distance",
+            "min_joint_margin",
+            "nonholonomic_residual",
+            "status",
+            "cycle_us",
+        ]
+        .map(String::from),
+    );
+    cols.join(",")
+}
+
+/// One CSV line for a row.
+pub fn csv_line(row: &LogRow) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::with_capacity(256);
+    let _ = write!(s, "{}", row.t);
+    for v in row.q.iter().chain(&row.u).chain(&row.xi).chain(&row.xi_ref) {
+        let _ = write!(s, ",{v}");
+    }
+    let opt = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
+    let _ = write!(
+        s,
+        ",{},{},{},{},{},{},{},{:.3}",
+        row.error_norm,
+        row.manipulability,
+        row.arm_manipulability,
+        opt(row.min_distance),
+        opt(row.min_joint_margin),
+        row.nonholonomic_residual,
+        row.status,
+        row.cycle_us
+    );
+    s
+}
+
+/// What [`run_to_dir`] produced.
+#[derive(Debug)]
+pub struct RunReport {
+    /// The summary (also written to `summary.json`).
+    pub summary: Summary,
+    /// The simulation outcome (rows and early-stop error).
+    pub outcome: SimOutcome,
+}
+
+/// Runs a scenario and writes `trajectory.csv`, `summary.json`,
+/// `topview.svg` and `timeplots.svg` into `out_dir` (created if needed).
+/// `progress` draws a progress bar on stderr when stderr is a terminal.
+///
+/// An early stop (non-finite state, controller error) still writes every
+/// file, with the error in `summary.json`'s `error` field.
+pub fn run_to_dir(scenario: &Scenario, out_dir: &Path, progress: bool) -> Result<RunReport> {
+    std::fs::create_dir_all(out_dir).map_err(io_err(out_dir))?;
+    let mut controller = scenario.controller()?;
+    let mut monitor = scenario.monitor()?;
+    let xi_names = monitor.xi_names();
+    let csv_path = out_dir.join("trajectory.csv");
+    let mut csv = BufWriter::new(File::create(&csv_path).map_err(io_err(&csv_path))?);
+    writeln!(csv, "{}", csv_header(scenario, &xi_names)).map_err(io_err(&csv_path))?;
+    let total = (scenario.simulation.duration / scenario.simulation.dt).round() as usize + 1;
+    let show = progress && std::io::stderr().is_terminal();
+    let mut count = 0usize;
+    let mut write_error: Option<std::io::Error> = None;
+    let mut sink = |row: &LogRow| {
+        if write_error.is_none()
+            && let Err(e) = writeln!(csv, "{}", csv_line(row))
+        {
+            write_error = Some(e);
+        }
+        count += 1;
+        if show && (count.is_multiple_of((total / 100).max(1)) || count == total) {
+            let pct = count * 100 / total;
+            let bar = "#".repeat(pct / 4);
+            eprint!("\r{} [{bar:<25}] {pct:3}%  t = {:.2} s", scenario.name, row.t);
+            if count == total {
+                eprintln!();
+            }
+        }
+    };
+    let outcome = simulate(
+        controller.as_mut(),
+        &mut monitor,
+        &scenario.q0,
+        &scenario.simulation,
+        &mut sink,
+    )?;
+    if let Some(e) = write_error {
+        return Err(io_err(&csv_path)(e));
+    }
+    csv.flush().map_err(io_err(&csv_path))?;
+    let summary = Summary::from_rows(
+        &scenario.name,
+        controller.name(),
+        monitor.task(),
+        &outcome.rows,
+        outcome.error.as_ref(),
+    );
+    let json_path = out_dir.join("summary.json");
+    let text = serde_json::to_string_pretty(&summary).map_err(|e| Error::param("summary", e.to_string()))?;
+    std::fs::write(&json_path, text + "\n").map_err(io_err(&json_path))?;
+    crate::plot::write_figures(scenario, &outcome.rows, out_dir)?;
+    Ok(RunReport { summary, outcome })
+}
