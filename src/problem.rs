@@ -301,6 +301,8 @@ pub struct ControllerSpec {
     pub eps_sigma: Option<f64>,
     /// μ_max for `adaptive` (default 0.05).
     pub mu_max: Option<f64>,
+    /// Bound on ‖g‖ for `pinv` (default: none).
+    pub null_space_norm_max: Option<f64>,
     /// Null-space criteria (weighted sum).
     #[serde(default)]
     pub criteria: Vec<CriterionSpec>,
@@ -750,7 +752,10 @@ impl Scenario {
                     self.reference.clone(),
                     self.criteria.clone(),
                     self.obstacles.clone(),
-                    PinvSettings { pseudo_inverse },
+                    PinvSettings {
+                        pseudo_inverse,
+                        null_space_norm_max: c.null_space_norm_max.unwrap_or(f64::INFINITY),
+                    },
                 )?))
             }
         }

@@ -52,12 +52,18 @@ pub enum PseudoInverse {
 pub struct PinvSettings {
     /// The inverse.
     pub pseudo_inverse: PseudoInverse,
+    /// Bound on ‖g‖ (Euclidean norm in η units): g is scaled down to this norm
+    /// when larger. A repulsive potential grows like 1/d³ near contact and can
+    /// otherwise command null-space velocities far beyond what the integrator
+    /// or the robot can follow. `inf` (default) = no bound.
+    pub null_space_norm_max: f64,
 }
 
 impl Default for PinvSettings {
     fn default() -> Self {
         PinvSettings {
             pseudo_inverse: PseudoInverse::Exact,
+            null_space_norm_max: f64::INFINITY,
         }
     }
 }
@@ -90,6 +96,12 @@ impl PinvController {
         settings: PinvSettings,
     ) -> Result<Self> {
         reference.validate()?;
+        if settings.null_space_norm_max.is_nan() || settings.null_space_norm_max <= 0.0 {
+            return Err(Error::param(
+                "controller.null_space_norm_max",
+                format!("must be > 0, got {}", settings.null_space_norm_max),
+            ));
+        }
         match settings.pseudo_inverse {
             PseudoInverse::Exact => {}
             PseudoInverse::Damped { mu } if mu.is_finite() && mu >= 0.0 => {}
@@ -173,7 +185,8 @@ impl PinvController {
         &self.jt
     }
 
-    /// `∇_η P` at the last cycle.
+    /// `∇_η P` at the last cycle (after the bound of
+    /// [`PinvSettings::null_space_norm_max`]).
     pub fn criterion_gradient(&self) -> &[f64] {
         &self.grad
     }
@@ -228,6 +241,11 @@ impl PinvController {
         let p = self
             .criteria
             .evaluate(&mut self.kin, self.world.as_ref(), &mut self.grad)?;
+        let gnorm = self.grad.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if gnorm > self.settings.null_space_norm_max {
+            let s = self.settings.null_space_norm_max / gnorm;
+            self.grad.iter_mut().for_each(|v| *v *= s);
+        }
 
         // Damping and factorisation.
         let (mut mu2, mut status) = match self.settings.pseudo_inverse {
