@@ -19,6 +19,14 @@
 //! frame's z; a half-space `{x : nᵀx ≤ 0}` is the solid side of the plane
 //! through the frame origin with outward normal n. Obstacles move with a
 //! constant linear velocity `v_o` (world frame, m/s).
+//!
+//! Accuracy and cost: pairs of balls, segments/capsules, boxes, convex hulls
+//! and half-spaces are exact (capsules are queried as their core segment
+//! dilated by the radius). A cylinder goes through parry's GJK, which stops
+//! when the distance bounds agree to ≈ 5e−8 relative; its witness normal, and
+//! so the rate row, is then accurate to ≈ 1e−3 relative. Separated pairs are
+//! queried without heap allocation; a penetrating pair goes through parry's
+//! EPA, which allocates.
 
 use nalgebra::{Matrix3xX, Vector3};
 use parry3d_f64::math::{Matrix as PMat3, Pose, Rotation as PRot, Vector as PVec};

@@ -174,12 +174,12 @@ fn ticks(a: f64, b: f64) -> Vec<f64> {
 }
 
 fn log_ticks(a: f64, b: f64) -> Vec<f64> {
-    let (lo, hi) = (a.log10().ceil() as i32, b.log10().floor() as i32);
-    let every = ((hi - lo) / 8).max(1);
-    (lo..=hi)
-        .filter(|e| (e - lo) % every == 0)
-        .map(|e| 10f64.powi(e))
-        .collect()
+    if !(a.is_finite() && b.is_finite() && a > 0.0 && b > a) {
+        return vec![];
+    }
+    let (lo, hi) = (a.log10().ceil().max(-320.0) as i32, b.log10().floor().min(310.0) as i32);
+    let every = ((hi - lo) / 8).max(1) as usize;
+    (lo..=hi).step_by(every).map(|e| 10f64.powi(e)).collect()
 }
 
 fn fmt_tick(v: f64) -> String {
@@ -396,7 +396,13 @@ fn topview(scenario: &Scenario, rows: &[LogRow]) -> Result<String> {
         panel.polyline(&mut svg, chain.into_iter(), &color, 2.0, false);
         // Manipulability ellipse of the (x, y) rows: J̄_xy = U Σ Vᵀ, semi-axes σ_i u_i (scaled).
         kin.task_jacobian_into(TaskRows::PlanarPosition, &mut jxy)?;
-        let svd = (&jxy * jxy.transpose()).symmetric_eigen();
+        let gram = &jxy * jxy.transpose();
+        if gram.iter().any(|v| !v.is_finite()) {
+            continue;
+        }
+        let Some(svd) = nalgebra::SymmetricEigen::try_new(gram, f64::EPSILON, 200) else {
+            continue;
+        };
         let pts: Vec<(f64, f64)> = (0..48)
             .map(|s| {
                 let a = s as f64 / 48.0 * std::f64::consts::TAU;
@@ -454,7 +460,12 @@ fn timeplots(scenario: &Scenario, rows: &[LogRow]) -> String {
         log_y,
     };
     // ‖e‖, log scale.
-    let emax = rows.iter().map(|r| r.error_norm).fold(1e-16, f64::max);
+    let emax = rows
+        .iter()
+        .map(|r| r.error_norm)
+        .filter(|v| v.is_finite())
+        .fold(1e-16, f64::max)
+        .min(1e300);
     let emin = rows
         .iter()
         .map(|r| r.error_norm)

@@ -13,6 +13,7 @@ use std::fs::File;
 use std::io::{BufWriter, IsTerminal, Write};
 use std::path::Path;
 
+use crate::control::Controller;
 use crate::error::{Error, Result};
 use crate::problem::Scenario;
 use crate::sim::{LogRow, SimOutcome, Summary, simulate};
@@ -89,8 +90,19 @@ pub struct RunReport {
 /// An early stop (non-finite state, controller error) still writes every
 /// file, with the error in `summary.json`'s `error` field.
 pub fn run_to_dir(scenario: &Scenario, out_dir: &Path, progress: bool) -> Result<RunReport> {
-    std::fs::create_dir_all(out_dir).map_err(io_err(out_dir))?;
     let mut controller = scenario.controller()?;
+    run_controller_to_dir(scenario, controller.as_mut(), out_dir, progress)
+}
+
+/// As [`run_to_dir`], with a controller supplied by the caller (for a
+/// controller not described by the scenario file, e.g. one of your own).
+pub fn run_controller_to_dir(
+    scenario: &Scenario,
+    controller: &mut dyn Controller,
+    out_dir: &Path,
+    progress: bool,
+) -> Result<RunReport> {
+    std::fs::create_dir_all(out_dir).map_err(io_err(out_dir))?;
     let mut monitor = scenario.monitor()?;
     let xi_names = monitor.xi_names();
     let csv_path = out_dir.join("trajectory.csv");
@@ -116,13 +128,7 @@ pub fn run_to_dir(scenario: &Scenario, out_dir: &Path, progress: bool) -> Result
             }
         }
     };
-    let outcome = simulate(
-        controller.as_mut(),
-        &mut monitor,
-        &scenario.q0,
-        &scenario.simulation,
-        &mut sink,
-    )?;
+    let outcome = simulate(controller, &mut monitor, &scenario.q0, &scenario.simulation, &mut sink)?;
     if let Some(e) = write_error {
         return Err(io_err(&csv_path)(e));
     }

@@ -195,7 +195,11 @@ impl PositionPath {
                         ),
                     ));
                 }
-                if times.windows(2).any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater)) || times.iter().any(|t| !t.is_finite()) {
+                if times
+                    .windows(2)
+                    .any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+                    || times.iter().any(|t| !t.is_finite())
+                {
                     return Err(Error::param(
                         "trajectory.times",
                         "must be finite and strictly increasing",

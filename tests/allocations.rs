@@ -5,7 +5,7 @@
 mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 use common::*;
 use nalgebra::{Matrix3xX, Matrix6xX, Vector3};
@@ -13,18 +13,30 @@ use tandem::{Body, Kinematics, Measure, TaskRows};
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    // Per thread, so that tests running in parallel do not see each other's
+    // allocations. A const-initialised Cell needs no allocation itself.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(|c| c.get())
+}
+
+fn count() {
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -49,7 +61,7 @@ fn control_cycle_kinematics_do_not_allocate() {
         let last = Body::Link(robot.arm().dof());
         let mut sink = 0.0;
 
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        let before = allocations();
         for (q, u) in qs.iter().zip(&us) {
             kin.update(q).unwrap();
             for k in 0..robot.nq() {
@@ -72,7 +84,7 @@ fn control_cycle_kinematics_do_not_allocate() {
                 .platform()
                 .wheel_rates_into(beta, &u[..robot.platform().mobility()], &mut rates);
         }
-        let after = ALLOCATIONS.load(Ordering::SeqCst);
+        let after = allocations();
         assert!(sink.is_finite());
         assert_eq!(
             after - before,
@@ -87,8 +99,38 @@ fn control_cycle_kinematics_do_not_allocate() {
 #[test]
 fn the_counter_sees_allocations() {
     // Guards the test above against a counter that counts nothing.
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = allocations();
     let v: Vec<f64> = std::hint::black_box(vec![1.0; 100]);
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    let after = allocations();
     assert!(after > before && v.len() == 100);
+}
+
+#[test]
+fn pseudo_inverse_control_cycle_does_not_allocate() {
+    for file in [
+        "g2_obstacle.toml",
+        "g3b_manipulability_product.toml",
+        "s1_whiteboard_pinv.toml",
+        "s2_omni_circle_pinv.toml",
+    ] {
+        let s = tandem::problem::Scenario::from_file(problems_dir().join("..").join(file)).unwrap();
+        let mut c = s.controller().unwrap();
+        let mut q = s.q0.clone();
+        let mut next = q.clone();
+        c.control(&q, 0.0).unwrap();
+        let before = allocations();
+        for k in 0..200 {
+            let t = k as f64 * 0.01;
+            let cmd = c.control(&q, t).unwrap();
+            s.robot.integrate(&q, &cmd.u, 0.01, &mut next).unwrap();
+            q.copy_from_slice(&next);
+        }
+        let after = allocations();
+        assert_eq!(
+            after - before,
+            0,
+            "{file}: {} allocations in 200 cycles",
+            after - before
+        );
+    }
 }

@@ -16,13 +16,19 @@ fn tandem(args: &[&str]) -> std::process::Output {
 
 #[test]
 fn no_arguments_runs_the_built_in_default() {
-    let out = tandem(&[]);
-    assert!(out.status.success());
+    let cwd = std::env::temp_dir().join(format!("tandem-cli-default-{}", std::process::id()));
+    std::fs::create_dir_all(&cwd).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_tandem"))
+        .current_dir(&cwd)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(
-        text.contains("robot: pmm2r") && text.contains("δ_m = 2") && text.contains("Δm = 4"),
+        text.contains("blackboard") && text.contains("2401 steps") && text.contains("mean 1.0377"),
         "{text}"
     );
+    assert!(cwd.join("out/blackboard/trajectory.csv").exists());
 }
 
 #[test]

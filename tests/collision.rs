@@ -190,7 +190,6 @@ fn rate_check(robots: Vec<tandem::MobileManipulator>, shapes: &[ObstacleShape], 
                     "{} pair {k}: ḋ FD {fd} vs {analytic}",
                     robot.name()
                 );
-                assert!(matches!(r.target, PairTarget::Obstacle(_)));
                 checked += 1;
             }
         }

@@ -206,20 +206,28 @@ impl PinvController {
         g
     }
 
+    /// σ_min(J̄), or 0 when it cannot be computed (non-finite entries, no
+    /// convergence within 200 sweeps).
     fn smallest_singular_value(&self) -> f64 {
         let m = self.jt.nrows();
         let mut g = self.gram(0.0);
+        if g.iter().any(|v| !v.is_finite()) {
+            return 0.0;
+        }
         let pad = (0..m).map(|i| g[(i, i)]).fold(1.0, f64::max) * 2.0;
         for i in m..6 {
             g[(i, i)] = pad;
         }
-        let eig = SymmetricEigen::new(g);
-        eig.eigenvalues
-            .iter()
-            .copied()
-            .fold(f64::INFINITY, f64::min)
-            .max(0.0)
-            .sqrt()
+        match SymmetricEigen::try_new(g, f64::EPSILON, 200) {
+            Some(eig) => eig
+                .eigenvalues
+                .iter()
+                .copied()
+                .fold(f64::INFINITY, f64::min)
+                .max(0.0)
+                .sqrt(),
+            None => 0.0,
+        }
     }
 
     /// Solves `y = (J̄J̄ᵀ + μ²I)⁻¹ v` for the first m entries of `v`, in place.
