@@ -40,7 +40,10 @@ use nalgebra::{Rotation3, Vector3};
 use serde::Deserialize;
 
 use crate::collision::{CollisionWorld, Obstacle, ObstacleShape};
-use crate::control::{Controller, PinvController, PinvSettings, PseudoInverse};
+use crate::control::{
+    AccelerationLimit, Controller, ObstacleDamper, PinvController, PinvSettings, PseudoInverse, QpController, QpSettings,
+    WheelSpeedLimits,
+};
 use crate::criteria::{Criterion, CriterionKind};
 use crate::error::{Error, Result};
 use crate::kinematics::TaskRows;
@@ -284,6 +287,61 @@ pub enum PinvKind {
 pub enum ControllerKind {
     /// The pseudo-inverse law.
     Pinv,
+    /// The QP (Clarabel).
+    Qp,
+}
+
+/// Hard or soft task for the QP.
+#[derive(Debug, Clone, Copy, Deserialize, Default, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum TaskMode {
+    /// `J̄η = b` exactly.
+    #[default]
+    Hard,
+    /// `J̄η + δ = b` with ½λ_δ‖δ‖² in the cost.
+    Soft,
+}
+
+/// `[controller.joint_limits]` (QP joint-limit dampers).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointLimitsSpec {
+    /// ρ_i (rad or m).
+    pub influence: f64,
+    /// ρ_s (rad or m).
+    pub stopping: f64,
+    /// ξ_q (1/s, default 1).
+    pub gain: Option<f64>,
+    /// Override of the robot's lower limits (length n_a).
+    pub q_min: Option<Vec<f64>>,
+    /// Override of the robot's upper limits (length n_a).
+    pub q_max: Option<Vec<f64>>,
+}
+
+/// `[controller.obstacle_dampers]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleDampersSpec {
+    /// d_i, m.
+    pub influence: f64,
+    /// d_s, m.
+    pub stopping: f64,
+    /// ξ, 1/s (default 1).
+    pub gain: Option<f64>,
+}
+
+/// `[controller.solver]` (Clarabel settings).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverSpec {
+    /// Gap and feasibility tolerance (default 1e−8).
+    pub tolerance: Option<f64>,
+    /// Iteration cap (default 100).
+    pub max_iter: Option<u32>,
+    /// Time limit per solve, s.
+    pub time_limit: Option<f64>,
+    /// Ruiz equilibration (default false).
+    pub equilibrate: Option<bool>,
 }
 
 /// `[controller]`.
@@ -303,6 +361,27 @@ pub struct ControllerSpec {
     pub mu_max: Option<f64>,
     /// Bound on ‖g‖ for `pinv` (default: none).
     pub null_space_norm_max: Option<f64>,
+    /// QP: hard or soft task.
+    pub task: Option<TaskMode>,
+    /// QP: λ_δ (default 1e6).
+    pub slack_weight: Option<f64>,
+    /// QP: Q = diag(weights), length ΔM (default 1).
+    pub weights: Option<Vec<f64>>,
+    /// QP: upper bounds on u (default: the robot's limits); lower = −upper
+    /// unless `velocity_min` is given.
+    pub velocity_max: Option<Vec<f64>>,
+    /// QP: lower bounds on u.
+    pub velocity_min: Option<Vec<f64>>,
+    /// QP: wheel spin-rate limit, rad/s (default: the robot's).
+    pub wheel_speed_max: Option<f64>,
+    /// QP: acceleration limits |u − u_prev| ≤ a·dt (one value or ΔM values).
+    pub acceleration_max: Option<Gain>,
+    /// QP: joint-limit dampers.
+    pub joint_limits: Option<JointLimitsSpec>,
+    /// QP: obstacle dampers.
+    pub obstacle_dampers: Option<ObstacleDampersSpec>,
+    /// QP: Clarabel settings.
+    pub solver: Option<SolverSpec>,
     /// Null-space criteria (weighted sum).
     #[serde(default)]
     pub criteria: Vec<CriterionSpec>,
@@ -734,6 +813,21 @@ impl Scenario {
         match self.controller.kind {
             ControllerKind::Pinv => {
                 let c = &self.controller;
+                let qp_only = [
+                    ("task", c.task.is_some()),
+                    ("slack_weight", c.slack_weight.is_some()),
+                    ("weights", c.weights.is_some()),
+                    ("velocity_max", c.velocity_max.is_some()),
+                    ("velocity_min", c.velocity_min.is_some()),
+                    ("wheel_speed_max", c.wheel_speed_max.is_some()),
+                    ("acceleration_max", c.acceleration_max.is_some()),
+                    ("joint_limits", c.joint_limits.is_some()),
+                    ("obstacle_dampers", c.obstacle_dampers.is_some()),
+                    ("solver", c.solver.is_some()),
+                ];
+                if let Some((name, _)) = qp_only.iter().find(|(_, set)| *set) {
+                    return Err(Error::param(format!("controller.{name}"), "applies only to kind = \"qp\""));
+                }
                 let pseudo_inverse = match c.pseudo_inverse {
                     PinvKind::Exact => PseudoInverse::Exact,
                     PinvKind::Damped => PseudoInverse::Damped {
@@ -758,7 +852,122 @@ impl Scenario {
                     },
                 )?))
             }
+            ControllerKind::Qp => Ok(Box::new(self.qp_controller()?)),
         }
+    }
+
+    /// The QP settings described by the `[controller]` table (for any kind,
+    /// so that a pseudo-inverse scenario can be compared with the QP).
+    pub fn qp_settings(&self) -> Result<QpSettings> {
+        let c = &self.controller;
+        let robot = &self.robot;
+        if c.kind == ControllerKind::Qp && (c.null_space_norm_max.is_some() || c.pseudo_inverse != PinvKind::Exact) {
+            return Err(Error::param(
+                "controller",
+                "pseudo_inverse / null_space_norm_max apply only to kind = \"pinv\"",
+            ));
+        }
+        let mut s = QpSettings::for_robot(robot);
+        s.soft_task = c.task.unwrap_or_default() == TaskMode::Soft;
+        if let Some(w) = c.slack_weight {
+            s.slack_weight = w;
+        }
+        if let Some(w) = &c.weights {
+            s.weights = w.clone();
+        }
+        if let Some(v) = &c.velocity_max {
+            s.velocity.upper = v.clone();
+            s.velocity.lower = v.iter().map(|x| -x).collect();
+        }
+        if let Some(v) = &c.velocity_min {
+            s.velocity.lower = v.clone();
+        }
+        if let Some(w) = c.wheel_speed_max {
+            s.wheel_speed = Some(WheelSpeedLimits { max: w });
+        }
+        if let Some(a) = &c.acceleration_max {
+            let v = a.values();
+            let max = if v.len() == 1 { vec![v[0]; robot.n_u()] } else { v };
+            s.acceleration = Some(AccelerationLimit {
+                max,
+                period: self.simulation.dt,
+            });
+        }
+        if let Some(j) = &c.joint_limits {
+            let mut d = QpSettings::joint_damper(robot, j.influence, j.stopping, j.gain.unwrap_or(1.0));
+            if let Some(v) = &j.q_min {
+                d.min = v.clone();
+            }
+            if let Some(v) = &j.q_max {
+                d.max = v.clone();
+            }
+            s.joint_limits = Some(d);
+        }
+        if let Some(o) = &c.obstacle_dampers {
+            s.obstacles = Some(ObstacleDamper {
+                influence: o.influence,
+                stopping: o.stopping,
+                gain: o.gain.unwrap_or(1.0),
+            });
+        }
+        if let Some(sv) = &c.solver {
+            if let Some(t) = sv.tolerance {
+                s.solver.tol_gap_abs = t;
+                s.solver.tol_gap_rel = t;
+                s.solver.tol_feas = t;
+            }
+            if let Some(m) = sv.max_iter {
+                s.solver.max_iter = m;
+            }
+            if let Some(t) = sv.time_limit {
+                s.solver.time_limit = t;
+            }
+            if let Some(e) = sv.equilibrate {
+                s.solver.equilibrate = e;
+            }
+        }
+        Ok(s)
+    }
+
+    /// The QP controller of this scenario's task, reference, criteria and
+    /// obstacles with [`Scenario::qp_settings`].
+    pub fn qp_controller(&self) -> Result<QpController> {
+        QpController::new(
+            &self.robot,
+            self.task.clone(),
+            self.reference.clone(),
+            self.criteria.clone(),
+            self.obstacles.clone(),
+            self.qp_settings()?,
+        )
+    }
+
+    /// The pseudo-inverse controller of this scenario's task, reference,
+    /// criteria and obstacles (exact inverse unless the file says otherwise;
+    /// QP-only settings are ignored).
+    pub fn pinv_controller(&self) -> Result<PinvController> {
+        let c = &self.controller;
+        let pseudo_inverse = match c.pseudo_inverse {
+            PinvKind::Exact => PseudoInverse::Exact,
+            PinvKind::Damped => PseudoInverse::Damped {
+                mu: c.damping.unwrap_or(crate::control::pinv_fallback_mu()),
+            },
+            PinvKind::Adaptive => PseudoInverse::Adaptive {
+                eps_sigma: c.eps_sigma.unwrap_or(0.05),
+                mu_max: c.mu_max.unwrap_or(0.05),
+            },
+        };
+        PinvController::new(
+            &self.robot,
+            self.task.clone(),
+            self.reference.clone(),
+            self.criteria.clone(),
+            self.obstacles.clone(),
+            PinvSettings {
+                pseudo_inverse,
+                null_space_norm_max: c.null_space_norm_max.unwrap_or(f64::INFINITY),
+            },
+        )
     }
 
     /// A monitor (independent evaluation of logged quantities) for this scenario.

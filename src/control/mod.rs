@@ -6,10 +6,19 @@
 //! misuse (a q of the wrong length, NaN in q). A command never holds NaN.
 
 mod pinv;
+mod qp;
 
 pub use pinv::{PinvController, PinvSettings, PseudoInverse};
+pub use qp::{
+    AccelerationLimit, JointLimitDamper, ObstacleDamper, QpController, QpSettings, SolverSettings, VelocityBounds, WheelSpeedLimits,
+};
 
 use crate::error::Result;
+
+/// The damping used by the pseudo-inverse law when none is given (μ = 0.05).
+pub fn pinv_fallback_mu() -> f64 {
+    pinv::SINGULAR_FALLBACK_MU
+}
 use crate::model::MobileManipulator;
 
 /// How a command was obtained.
@@ -25,6 +34,30 @@ pub enum ControlStatus {
     },
     /// The law produced a non-finite value; the command is a safe stop u = 0.
     SafeStop,
+    /// QP solved (Clarabel status `Solved`).
+    Solved,
+    /// QP solved to reduced accuracy (Clarabel `AlmostSolved`), residuals and
+    /// constraint rows checked.
+    AlmostSolved,
+    /// The QP failed; the command comes from a fallback.
+    FellBack {
+        /// What produced the command.
+        fallback: Fallback,
+        /// The Clarabel status of the failed solve (e.g. `PrimalInfeasible`).
+        reason: &'static str,
+    },
+}
+
+/// The fallback chain of the QP controller (in this order).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fallback {
+    /// The soft-task QP (task slack δ) instead of the hard one.
+    SoftTask,
+    /// Damped pseudo-inverse law without inequalities, scaled into the
+    /// velocity bounds.
+    DampedPseudoInverse,
+    /// u = 0.
+    SafeStop,
 }
 
 impl ControlStatus {
@@ -34,6 +67,13 @@ impl ControlStatus {
             ControlStatus::Exact => "exact",
             ControlStatus::Damped { .. } => "damped",
             ControlStatus::SafeStop => "safe_stop",
+            ControlStatus::Solved => "solved",
+            ControlStatus::AlmostSolved => "almost_solved",
+            ControlStatus::FellBack { fallback, .. } => match fallback {
+                Fallback::SoftTask => "fallback_soft_task",
+                Fallback::DampedPseudoInverse => "fallback_damped_pinv",
+                Fallback::SafeStop => "fallback_safe_stop",
+            },
         }
     }
 }

@@ -1,0 +1,893 @@
+//! The tracking law recast as a QP, solved each cycle by one persistent
+//! Clarabel solver (SPEC §7).
+//!
+//! Decision variable `x = (u, δ)`, `u = (η, ζ)` (ζ: steering rates, when the
+//! platform steers), δ ∈ R^m the task slack (soft variant only):
+//!
+//! ```text
+//!  minimise   ½ uᵀ Q u + cᵀ η + ½ λ_δ ‖δ‖²          Q = diag(weights), c = ∇_η P (criteria)
+//!  subject to J̄ η + δ = b                           b = ξ̇* + W e  (hard: δ ≡ 0)
+//!             G u ≤ h                               velocity bounds, wheel speeds, joint and
+//!                                                   steering dampers, obstacle dampers
+//! ```
+//!
+//! Clarabel form (SPEC §7.4): `P = blockdiag(Q, λ_δ I)` (upper triangle, here
+//! diagonal), `A = [[J̄ 0 I], [G 0]]`, cones `[Zero(m), Nonnegative(n_in)]`.
+//! The sparsity pattern is fixed at construction: every inequality row is
+//! always present; an inactive damper row is all (structural) zeros with
+//! `h = 1`. Each cycle overwrites the values with `update_A/q/b` and solves;
+//! presolve is off and structural zeros are kept so that updates stay valid.
+//!
+//! Status and fallback: `Solved`; `AlmostSolved` when the returned u satisfies
+//! every row to 1e−6; otherwise the soft-task QP (when the primary one is
+//! hard), then the damped pseudo-inverse law without inequalities scaled into
+//! the velocity bounds, then u = 0 — each reported as
+//! [`ControlStatus::FellBack`] with the failed Clarabel status.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use nalgebra::DMatrix;
+
+use super::{Command, ControlStatus, Controller, Diagnostics, Fallback};
+use crate::collision::{CollisionWorld, Obstacle};
+use crate::criteria::{Criteria, Criterion};
+use crate::error::{Error, Result};
+use crate::kinematics::Kinematics;
+use crate::model::MobileManipulator;
+use crate::task::Task;
+use crate::trajectory::Reference;
+
+/// Tolerance on an inequality row for a solution to count as feasible.
+pub const ROW_TOLERANCE: f64 = 1e-6;
+
+/// Clarabel settings exposed by tandem (validated at construction).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolverSettings {
+    /// Absolute duality-gap tolerance.
+    pub tol_gap_abs: f64,
+    /// Relative duality-gap tolerance.
+    pub tol_gap_rel: f64,
+    /// Feasibility tolerance.
+    pub tol_feas: f64,
+    /// Iteration cap.
+    pub max_iter: u32,
+    /// Time limit per solve, s (`inf` = none).
+    pub time_limit: f64,
+    /// Ruiz equilibration. Off by default: with data updates Clarabel keeps
+    /// the scaling computed at setup, which would be stale every cycle.
+    pub equilibrate: bool,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        SolverSettings {
+            tol_gap_abs: 1e-8,
+            tol_gap_rel: 1e-8,
+            tol_feas: 1e-8,
+            max_iter: 100,
+            time_limit: f64::INFINITY,
+            equilibrate: false,
+        }
+    }
+}
+
+/// Box bounds on u: rows `u_i ≤ upper_i` and `−u_i ≤ −lower_i` for every
+/// finite bound (SPEC §7.2.1). Units of u (m/s, rad/s).
+#[derive(Debug, Clone, PartialEq)]
+pub struct VelocityBounds {
+    /// Lower bounds (length ΔM).
+    pub lower: Vec<f64>,
+    /// Upper bounds (length ΔM).
+    pub upper: Vec<f64>,
+}
+
+/// Wheel spin-rate limits `±W_w(β_s) η_p ≤ Φ` for every wheel (SPEC §7.2.1;
+/// differential drive: `±(v ± bω) ≤ rΦ`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WheelSpeedLimits {
+    /// Φ, rad/s.
+    pub max: f64,
+}
+
+/// Joint position limits as velocity dampers (SPEC §7.2.2), also applied to
+/// the steering angles with their limits:
+/// `−q̇_j ≤ ξ_q (q_j − q_min − ρ_s)/(ρ_i − ρ_s)` when `q_j − q_min < ρ_i`, and
+/// `q̇_j ≤ ξ_q (q_max − q_j − ρ_s)/(ρ_i − ρ_s)` when `q_max − q_j < ρ_i`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointLimitDamper {
+    /// Influence distance ρ_i (rad or m).
+    pub influence: f64,
+    /// Stopping distance ρ_s < ρ_i.
+    pub stopping: f64,
+    /// Gain ξ_q (1/s).
+    pub gain: f64,
+    /// Lower limits of the arm joints (length n_a; `-inf` = none).
+    pub min: Vec<f64>,
+    /// Upper limits of the arm joints (length n_a; `inf` = none).
+    pub max: Vec<f64>,
+}
+
+/// Obstacle velocity dampers for every (robot body, obstacle) and
+/// self-collision pair (SPEC §7.2.3):
+/// `ḋ = row·η + offset ≥ −ξ (d − d_s)/(d_i − d_s)`, i.e.
+/// `−row·η ≤ ξ (d − d_s)/(d_i − d_s) + offset`, active when `d < d_i`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObstacleDamper {
+    /// Influence distance d_i, m.
+    pub influence: f64,
+    /// Stopping distance d_s < d_i, m.
+    pub stopping: f64,
+    /// Gain ξ, 1/s.
+    pub gain: f64,
+}
+
+/// Acceleration limits relative to the previous command:
+/// `|u_i − u_i,prev| ≤ a_i · period`, applied by tightening the box bounds
+/// (smooths the command when damper rows switch on).
+#[derive(Debug, Clone, PartialEq)]
+pub struct AccelerationLimit {
+    /// a_i (length ΔM), in units of u per second.
+    pub max: Vec<f64>,
+    /// Control period, s.
+    pub period: f64,
+}
+
+/// Settings of the QP controller.
+#[derive(Debug, Clone, PartialEq)]
+pub struct QpSettings {
+    /// Soft task (slack δ) instead of the hard equality.
+    pub soft_task: bool,
+    /// λ_δ of the soft task (> 0).
+    pub slack_weight: f64,
+    /// Q = diag(weights) (length ΔM, > 0).
+    pub weights: Vec<f64>,
+    /// Box bounds on u.
+    pub velocity: VelocityBounds,
+    /// Wheel-speed limits (needs wheels).
+    pub wheel_speed: Option<WheelSpeedLimits>,
+    /// Joint (and steering) limit dampers.
+    pub joint_limits: Option<JointLimitDamper>,
+    /// Obstacle dampers.
+    pub obstacles: Option<ObstacleDamper>,
+    /// Acceleration limits.
+    pub acceleration: Option<AccelerationLimit>,
+    /// Clarabel settings.
+    pub solver: SolverSettings,
+    /// Damping μ of the pseudo-inverse fallback.
+    pub fallback_damping: f64,
+}
+
+impl QpSettings {
+    /// Defaults from the robot: hard task, Q = I, the robot's velocity and
+    /// steering-rate limits as bounds, its wheel-speed limit when finite, no
+    /// dampers, Clarabel defaults.
+    pub fn for_robot(robot: &MobileManipulator) -> Self {
+        let (mut lower, mut upper) = robot.eta_bounds();
+        for r in &robot.platform().limits().steering_rate_max {
+            lower.push(-r);
+            upper.push(*r);
+        }
+        let w = robot.platform().limits().wheel_speed_max;
+        QpSettings {
+            soft_task: false,
+            slack_weight: 1e6,
+            weights: vec![1.0; robot.n_u()],
+            velocity: VelocityBounds { lower, upper },
+            wheel_speed: (w.is_finite() && !robot.platform().wheels().is_empty()).then_some(WheelSpeedLimits { max: w }),
+            joint_limits: None,
+            obstacles: None,
+            acceleration: None,
+            solver: SolverSettings::default(),
+            fallback_damping: 0.05,
+        }
+    }
+
+    /// The robot's own arm joint limits with the given damper parameters.
+    pub fn joint_damper(robot: &MobileManipulator, influence: f64, stopping: f64, gain: f64) -> JointLimitDamper {
+        JointLimitDamper {
+            influence,
+            stopping,
+            gain,
+            min: robot.arm().joints().iter().map(|j| j.limits.min).collect(),
+            max: robot.arm().joints().iter().map(|j| j.limits.max).collect(),
+        }
+    }
+
+    fn validate(&self, robot: &MobileManipulator) -> Result<()> {
+        let nu = robot.n_u();
+        let pos = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(Error::param(name, format!("must be positive and finite, got {v}")))
+            }
+        };
+        let len = |name: &str, v: &[f64], n: usize| {
+            if v.len() == n {
+                Ok(())
+            } else {
+                Err(Error::DimensionMismatch {
+                    what: name.into(),
+                    expected: n,
+                    got: v.len(),
+                })
+            }
+        };
+        pos("controller.slack_weight", self.slack_weight)?;
+        pos("controller.fallback_damping", self.fallback_damping)?;
+        len("controller.weights", &self.weights, nu)?;
+        for w in &self.weights {
+            pos("controller.weights", *w)?;
+        }
+        len("controller.velocity lower bounds", &self.velocity.lower, nu)?;
+        len("controller.velocity upper bounds", &self.velocity.upper, nu)?;
+        for (i, (lo, hi)) in self.velocity.lower.iter().zip(&self.velocity.upper).enumerate() {
+            if lo.is_nan() || hi.is_nan() || lo > hi || *lo > 0.0 || *hi < 0.0 {
+                return Err(Error::param(
+                    format!("controller.velocity[{i}]"),
+                    format!("need lower ≤ 0 ≤ upper, got [{lo}, {hi}]"),
+                ));
+            }
+        }
+        if let Some(w) = &self.wheel_speed {
+            pos("controller.wheel_speed_max", w.max)?;
+        }
+        if let Some(j) = &self.joint_limits {
+            pos("controller.joint_limits.gain", j.gain)?;
+            if !(j.stopping >= 0.0 && j.influence > j.stopping && j.influence.is_finite()) {
+                return Err(Error::param(
+                    "controller.joint_limits",
+                    format!("need 0 ≤ stopping < influence, got {} and {}", j.stopping, j.influence),
+                ));
+            }
+            len("controller.joint_limits.q_min", &j.min, robot.arm().dof())?;
+            len("controller.joint_limits.q_max", &j.max, robot.arm().dof())?;
+        }
+        if let Some(o) = &self.obstacles {
+            pos("controller.obstacle_dampers.gain", o.gain)?;
+            if !(o.influence > o.stopping && o.influence.is_finite() && o.stopping.is_finite()) {
+                return Err(Error::param(
+                    "controller.obstacle_dampers",
+                    format!("need stopping < influence, got {} and {}", o.stopping, o.influence),
+                ));
+            }
+        }
+        if let Some(a) = &self.acceleration {
+            len("controller.acceleration_max", &a.max, nu)?;
+            for v in &a.max {
+                pos("controller.acceleration_max", *v)?;
+            }
+            pos("controller.acceleration period", a.period)?;
+        }
+        let s = &self.solver;
+        for (n, v) in [("tol_gap_abs", s.tol_gap_abs), ("tol_gap_rel", s.tol_gap_rel), ("tol_feas", s.tol_feas)] {
+            pos(&format!("controller.solver.{n}"), v)?;
+        }
+        if s.max_iter == 0 {
+            return Err(Error::param("controller.solver.max_iter", "must be ≥ 1"));
+        }
+        if s.time_limit.is_nan() || s.time_limit <= 0.0 {
+            return Err(Error::param("controller.solver.time_limit", "must be > 0 (inf = none)"));
+        }
+        Ok(())
+    }
+}
+
+/// What one inequality row constrains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Row {
+    /// `+u_i ≤ hi` (upper) or `−u_i ≤ −lo`.
+    Box { i: usize, upper: bool },
+    /// `±W_w η_p ≤ Φ`.
+    Wheel { w: usize, upper: bool },
+    /// Damper on u index `i` (arm joint or steering angle `k` of `q`).
+    Damper { i: usize, k: usize, upper: bool, steering: bool },
+    /// Obstacle pair.
+    Obstacle { pair: usize },
+}
+
+/// One Clarabel problem with its fixed pattern.
+struct Problem {
+    n_x: usize,
+    soft: bool,
+    dense_index: Vec<usize>,
+    nzval: Vec<f64>,
+    q: Vec<f64>,
+    b: Vec<f64>,
+    solver: DefaultSolver<f64>,
+}
+
+impl std::fmt::Debug for Problem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Problem").field("n_x", &self.n_x).field("soft", &self.soft).finish()
+    }
+}
+
+fn status_name(s: SolverStatus) -> &'static str {
+    match s {
+        SolverStatus::Unsolved => "Unsolved",
+        SolverStatus::Solved => "Solved",
+        SolverStatus::PrimalInfeasible => "PrimalInfeasible",
+        SolverStatus::DualInfeasible => "DualInfeasible",
+        SolverStatus::AlmostSolved => "AlmostSolved",
+        SolverStatus::AlmostPrimalInfeasible => "AlmostPrimalInfeasible",
+        SolverStatus::AlmostDualInfeasible => "AlmostDualInfeasible",
+        SolverStatus::MaxIterations => "MaxIterations",
+        SolverStatus::MaxTime => "MaxTime",
+        SolverStatus::NumericalError => "NumericalError",
+        SolverStatus::InsufficientProgress => "InsufficientProgress",
+        SolverStatus::CallbackTerminated => "CallbackTerminated",
+    }
+}
+
+/// The QP controller of SPEC §7 as a [`Controller`].
+#[derive(Debug)]
+pub struct QpController {
+    kin: Kinematics,
+    task: Task,
+    reference: Reference,
+    criteria: Criteria,
+    world: Option<CollisionWorld>,
+    settings: QpSettings,
+    cmd: Command,
+    e: Vec<f64>,
+    b: Vec<f64>,
+    grad: Vec<f64>,
+    jt: DMatrix<f64>,
+    rows: Vec<Row>,
+    /// G (n_in × ΔM, row-major) and h of the last cycle.
+    g: Vec<f64>,
+    h: Vec<f64>,
+    /// Dense A (row-major over the largest problem's columns).
+    a_dense: Vec<f64>,
+    primary: Problem,
+    soft: Option<Problem>,
+    u_prev: Vec<f64>,
+    wheel_rates: Vec<f64>,
+    wheel_unit: Vec<f64>,
+    iterations: u32,
+    max_violation: f64,
+    active_dampers: usize,
+    binding_dampers: usize,
+}
+
+impl QpController {
+    /// Builds the controller and its persistent solver(s).
+    pub fn new(
+        robot: &MobileManipulator,
+        task: Task,
+        reference: Reference,
+        criteria: Vec<Criterion>,
+        obstacles: Vec<Obstacle>,
+        settings: QpSettings,
+    ) -> Result<Self> {
+        reference.validate()?;
+        settings.validate(robot)?;
+        if task.dim() > robot.n_eta() {
+            return Err(Error::param(
+                "task",
+                format!("task dimension {} exceeds the degree of mobility Δm = {}", task.dim(), robot.n_eta()),
+            ));
+        }
+        let kin = Kinematics::new(robot);
+        let criteria = Criteria::new(criteria, &kin)?;
+        let world = if obstacles.is_empty() && robot.collision().self_pairs.is_empty() {
+            None
+        } else {
+            Some(CollisionWorld::new(robot, obstacles)?)
+        };
+        if (criteria.needs_distances() || settings.obstacles.is_some()) && world.is_none() {
+            return Err(Error::param("controller", "obstacle criteria or dampers need obstacles"));
+        }
+        let (m, n_eta, n_u) = (task.dim(), robot.n_eta(), robot.n_u());
+        let (dm, na, ds) = (robot.platform().mobility(), robot.arm().dof(), robot.platform().steerability());
+        // Row layout (fixed).
+        let mut rows = Vec::new();
+        for i in 0..n_u {
+            if settings.velocity.upper[i].is_finite() {
+                rows.push(Row::Box { i, upper: true });
+            }
+            if settings.velocity.lower[i].is_finite() {
+                rows.push(Row::Box { i, upper: false });
+            }
+        }
+        if settings.wheel_speed.is_some() {
+            for w in 0..robot.platform().wheels().len() {
+                rows.push(Row::Wheel { w, upper: true });
+                rows.push(Row::Wheel { w, upper: false });
+            }
+        }
+        if let Some(j) = &settings.joint_limits {
+            let ao = robot.arm_offset();
+            for a in 0..na {
+                if j.min[a].is_finite() {
+                    rows.push(Row::Damper { i: dm + a, k: ao + a, upper: false, steering: false });
+                }
+                if j.max[a].is_finite() {
+                    rows.push(Row::Damper { i: dm + a, k: ao + a, upper: true, steering: false });
+                }
+            }
+            let l = robot.platform().limits();
+            let so = robot.steering_offset();
+            for s in 0..ds {
+                if l.steering_min[s].is_finite() {
+                    rows.push(Row::Damper { i: n_eta + s, k: so + s, upper: false, steering: true });
+                }
+                if l.steering_max[s].is_finite() {
+                    rows.push(Row::Damper { i: n_eta + s, k: so + s, upper: true, steering: true });
+                }
+            }
+        }
+        if settings.obstacles.is_some() {
+            let n_pairs = world.as_ref().map_or(0, |w| w.reports().len());
+            rows.extend((0..n_pairs).map(|pair| Row::Obstacle { pair }));
+        }
+        let n_in = rows.len();
+        let build = |soft: bool| -> Result<Problem> {
+            let n_x = n_u + if soft { m } else { 0 };
+            let n_rows = m + n_in;
+            let width = n_u + m;
+            let mut colptr = vec![0usize];
+            let mut rowval = Vec::new();
+            let mut dense_index = Vec::new();
+            for c in 0..n_x {
+                for r in 0..n_rows {
+                    let present = if c < n_u {
+                        if r < m {
+                            c < n_eta
+                        } else {
+                            match rows[r - m] {
+                                Row::Box { i, .. } => i == c,
+                                Row::Wheel { .. } => c < dm,
+                                Row::Damper { i, .. } => i == c,
+                                Row::Obstacle { .. } => c < n_eta,
+                            }
+                        }
+                    } else {
+                        r == c - n_u
+                    };
+                    if present {
+                        rowval.push(r);
+                        dense_index.push(r * width + c);
+                    }
+                }
+                colptr.push(rowval.len());
+            }
+            let nnz = rowval.len();
+            // Initial values: ones in the pattern (never solved as such).
+            let a = CscMatrix::new(n_rows, n_x, colptr, rowval, vec![1.0; nnz]);
+            let mut pdiag: Vec<f64> = settings.weights.clone();
+            pdiag.extend(std::iter::repeat_n(settings.slack_weight, n_x - n_u));
+            let p = CscMatrix::new(n_x, n_x, (0..=n_x).collect(), (0..n_x).collect(), pdiag);
+            let q = vec![0.0; n_x];
+            let b = vec![1.0; n_rows];
+            let mut cones = vec![SupportedConeT::ZeroConeT(m)];
+            if n_in > 0 {
+                cones.push(SupportedConeT::NonnegativeConeT(n_in));
+            }
+            let s = &settings.solver;
+            let cl = DefaultSettingsBuilder::default()
+                .verbose(false)
+                .presolve_enable(false)
+                .input_sparse_dropzeros(false)
+                .equilibrate_enable(s.equilibrate)
+                .tol_gap_abs(s.tol_gap_abs)
+                .tol_gap_rel(s.tol_gap_rel)
+                .tol_feas(s.tol_feas)
+                .max_iter(s.max_iter)
+                .time_limit(s.time_limit)
+                .build()
+                .map_err(|e| Error::param("controller.solver", e.to_string()))?;
+            let solver = DefaultSolver::new(&p, &q, &a, &b, &cones, cl)
+                .map_err(|e| Error::param("controller.solver", format!("Clarabel setup failed: {e}")))?;
+            Ok(Problem {
+                n_x,
+                soft,
+                dense_index,
+                nzval: vec![0.0; nnz],
+                q,
+                b,
+                solver,
+            })
+        };
+        let primary = build(settings.soft_task)?;
+        let soft = if settings.soft_task { None } else { Some(build(true)?) };
+        let n_wheels = robot.platform().wheels().len();
+        Ok(QpController {
+            cmd: Command::zeros(robot, 0),
+            e: vec![0.0; m],
+            b: vec![0.0; m],
+            grad: vec![0.0; n_eta],
+            jt: DMatrix::zeros(m, n_eta),
+            g: vec![0.0; n_in * n_u],
+            h: vec![0.0; n_in],
+            a_dense: vec![0.0; (m + n_in) * (n_u + m)],
+            rows,
+            primary,
+            soft,
+            u_prev: vec![0.0; n_u],
+            wheel_rates: vec![0.0; n_wheels],
+            wheel_unit: vec![0.0; dm],
+            iterations: 0,
+            max_violation: 0.0,
+            active_dampers: 0,
+            binding_dampers: 0,
+            kin,
+            task,
+            reference,
+            criteria,
+            world,
+            settings,
+        })
+    }
+
+    /// The kinematics at the last cycle.
+    pub fn kinematics(&self) -> &Kinematics {
+        &self.kin
+    }
+
+    /// The collision world, if any.
+    pub fn world(&self) -> Option<&CollisionWorld> {
+        self.world.as_ref()
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &QpSettings {
+        &self.settings
+    }
+
+    /// Task error e at the last cycle.
+    pub fn task_error(&self) -> &[f64] {
+        &self.e
+    }
+
+    /// b = ξ̇* + We at the last cycle.
+    pub fn velocity_reference(&self) -> &[f64] {
+        &self.b
+    }
+
+    /// J̄ (m × Δm) at the last cycle.
+    pub fn task_jacobian(&self) -> &DMatrix<f64> {
+        &self.jt
+    }
+
+    /// c = ∇_η P at the last cycle.
+    pub fn criterion_gradient(&self) -> &[f64] {
+        &self.grad
+    }
+
+    /// Number of inequality rows (fixed).
+    pub fn n_inequalities(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// `(G, h)` of the last cycle: G is n_in × ΔM.
+    pub fn inequalities(&self) -> (DMatrix<f64>, Vec<f64>) {
+        let n_u = self.u_prev.len();
+        (DMatrix::from_row_slice(self.rows.len(), n_u, &self.g), self.h.clone())
+    }
+
+    /// Clarabel iterations of the last accepted solve.
+    pub fn iterations(&self) -> u32 {
+        self.iterations
+    }
+
+    /// `max_r (G_r u − h_r)` for the last command (≤ 0 when every row holds).
+    pub fn max_violation(&self) -> f64 {
+        self.max_violation
+    }
+
+    /// Damper rows (joint, steering, obstacle) active at the last cycle.
+    pub fn active_dampers(&self) -> usize {
+        self.active_dampers
+    }
+
+    /// Active damper rows holding with equality (to 1e−6) at the last cycle.
+    pub fn binding_dampers(&self) -> usize {
+        self.binding_dampers
+    }
+
+    /// The data of the primary problem at the last cycle in Clarabel form:
+    /// `(P, q, A, b, cones)` — for building an independent solver (tests,
+    /// debugging). Allocates.
+    #[allow(clippy::type_complexity)]
+    pub fn clarabel_problem(&self) -> (CscMatrix<f64>, Vec<f64>, CscMatrix<f64>, Vec<f64>, Vec<SupportedConeT<f64>>) {
+        let p = &self.primary;
+        let m = self.task.dim();
+        let n_u = self.u_prev.len();
+        let n_rows = m + self.rows.len();
+        let width = n_u + m;
+        let mut colptr = vec![0usize];
+        let mut rowval = vec![];
+        let mut k = 0;
+        for _c in 0..p.n_x {
+            while k < p.dense_index.len() && (p.dense_index[k] % width) == _c {
+                rowval.push(p.dense_index[k] / width);
+                k += 1;
+            }
+            colptr.push(rowval.len());
+        }
+        let a = CscMatrix::new(n_rows, p.n_x, colptr, rowval, p.nzval.clone());
+        let mut pdiag = self.settings.weights.clone();
+        pdiag.extend(std::iter::repeat_n(self.settings.slack_weight, p.n_x - n_u));
+        let pm = CscMatrix::new(p.n_x, p.n_x, (0..=p.n_x).collect(), (0..p.n_x).collect(), pdiag);
+        let mut cones = vec![SupportedConeT::ZeroConeT(m)];
+        if !self.rows.is_empty() {
+            cones.push(SupportedConeT::NonnegativeConeT(self.rows.len()));
+        }
+        (pm, p.q.clone(), a, p.b.clone(), cones)
+    }
+
+    fn fill_inequalities(&mut self) {
+        let robot = self.kin.robot();
+        let n_u = self.u_prev.len();
+        let dm = robot.platform().mobility();
+        let n_eta = robot.n_eta();
+        let q = self.kin.q();
+        self.g.iter_mut().for_each(|v| *v = 0.0);
+        self.active_dampers = 0;
+        let so = robot.steering_offset();
+        let ds = robot.platform().steerability();
+        for (r, row) in self.rows.iter().enumerate() {
+            let g = &mut self.g[r * n_u..(r + 1) * n_u];
+            match *row {
+                Row::Box { i, upper } => {
+                    let (mut lo, mut hi) = (self.settings.velocity.lower[i], self.settings.velocity.upper[i]);
+                    if let Some(a) = &self.settings.acceleration {
+                        let step = a.max[i] * a.period;
+                        let (plo, phi) = (self.u_prev[i] - step, self.u_prev[i] + step);
+                        if plo <= hi && phi >= lo {
+                            lo = lo.max(plo);
+                            hi = hi.min(phi);
+                        }
+                    }
+                    if upper {
+                        g[i] = 1.0;
+                        self.h[r] = hi;
+                    } else {
+                        g[i] = -1.0;
+                        self.h[r] = -lo;
+                    }
+                }
+                Row::Wheel { w, upper } => {
+                    let beta = &q[so..so + ds];
+                    for (c, gc) in g.iter_mut().enumerate().take(dm) {
+                        self.wheel_unit.iter_mut().for_each(|v| *v = 0.0);
+                        self.wheel_unit[c] = 1.0;
+                        robot.platform().wheel_rates_into(beta, &self.wheel_unit, &mut self.wheel_rates);
+                        *gc = if upper { self.wheel_rates[w] } else { -self.wheel_rates[w] };
+                    }
+                    self.h[r] = self.settings.wheel_speed.map_or(1.0, |l| l.max);
+                }
+                Row::Damper { i, k, upper, steering } => {
+                    let j = self.settings.joint_limits.as_ref().expect("damper rows exist only with joint limits");
+                    let (lo, hi) = if steering {
+                        let l = robot.platform().limits();
+                        (l.steering_min[k - so], l.steering_max[k - so])
+                    } else {
+                        let a = k - robot.arm_offset();
+                        (j.min[a], j.max[a])
+                    };
+                    let dist = if upper { hi - q[k] } else { q[k] - lo };
+                    if dist < j.influence {
+                        g[i] = if upper { 1.0 } else { -1.0 };
+                        self.h[r] = j.gain * (dist - j.stopping) / (j.influence - j.stopping);
+                        self.active_dampers += 1;
+                    } else {
+                        self.h[r] = 1.0;
+                    }
+                }
+                Row::Obstacle { pair } => {
+                    let o = self.settings.obstacles.expect("obstacle rows exist only with dampers");
+                    let rep = &self.world.as_ref().expect("obstacle rows need a world").reports()[pair];
+                    if rep.distance < o.influence {
+                        for (gc, rc) in g.iter_mut().zip(&rep.row).take(n_eta) {
+                            *gc = -rc;
+                        }
+                        self.h[r] = o.gain * (rep.distance - o.stopping) / (o.influence - o.stopping) + rep.offset;
+                        self.active_dampers += 1;
+                    } else {
+                        self.h[r] = 1.0;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Writes A, q, b of a problem from J̄, G, h, c and solves it.
+    fn solve(&mut self, soft: bool) -> SolverStatus {
+        let m = self.task.dim();
+        let n_u = self.u_prev.len();
+        let n_eta = self.grad.len();
+        let width = n_u + m;
+        let n_in = self.rows.len();
+        // Dense A: [J̄ 0 I; G 0 0].
+        for i in 0..m {
+            for c in 0..n_eta {
+                self.a_dense[i * width + c] = self.jt[(i, c)];
+            }
+            self.a_dense[i * width + n_u + i] = 1.0;
+        }
+        for r in 0..n_in {
+            let dst = &mut self.a_dense[(m + r) * width..(m + r) * width + n_u];
+            dst.copy_from_slice(&self.g[r * n_u..(r + 1) * n_u]);
+        }
+        let problem = if soft && !self.primary.soft {
+            self.soft.as_mut().expect("a hard primary problem has a soft fallback")
+        } else {
+            &mut self.primary
+        };
+        for (v, &k) in problem.nzval.iter_mut().zip(&problem.dense_index) {
+            *v = self.a_dense[k];
+        }
+        problem.q.iter_mut().for_each(|v| *v = 0.0);
+        problem.q[..n_eta].copy_from_slice(&self.grad);
+        problem.b[..m].copy_from_slice(&self.b);
+        problem.b[m..].copy_from_slice(&self.h);
+        let ok = problem.solver.update_A(&problem.nzval).is_ok()
+            && problem.solver.update_q(&problem.q).is_ok()
+            && problem.solver.update_b(&problem.b).is_ok();
+        if !ok {
+            return SolverStatus::Unsolved;
+        }
+        problem.solver.solve();
+        let status = problem.solver.solution.status;
+        self.cmd.u.copy_from_slice(&problem.solver.solution.x[..n_u]);
+        self.iterations = problem.solver.solution.iterations;
+        status
+    }
+
+    /// `max_r (G_r u − h_r)` for the current command, and the binding count.
+    fn check_rows(&mut self) -> f64 {
+        let n_u = self.u_prev.len();
+        let mut worst = f64::NEG_INFINITY;
+        self.binding_dampers = 0;
+        for (r, row) in self.rows.iter().enumerate() {
+            let g = &self.g[r * n_u..(r + 1) * n_u];
+            let lhs: f64 = g.iter().zip(&self.cmd.u).map(|(a, b)| a * b).sum();
+            let viol = lhs - self.h[r];
+            worst = worst.max(viol);
+            let damper = matches!(row, Row::Damper { .. } | Row::Obstacle { .. });
+            if damper && g.iter().any(|v| *v != 0.0) && viol.abs() <= ROW_TOLERANCE {
+                self.binding_dampers += 1;
+            }
+        }
+        if self.rows.is_empty() { 0.0 } else { worst }
+    }
+
+    fn accept(&mut self, status: SolverStatus) -> bool {
+        let finite = self.cmd.u.iter().all(|v| v.is_finite());
+        match status {
+            SolverStatus::Solved => finite,
+            SolverStatus::AlmostSolved => finite && self.check_rows() <= ROW_TOLERANCE,
+            _ => false,
+        }
+    }
+
+    /// Damped pseudo-inverse without inequalities, `η = g + J̄ᵀ(J̄J̄ᵀ + μ²I)⁻¹(b − J̄g)`,
+    /// `g = −Q⁻¹c`, scaled uniformly into the velocity box; ζ = 0.
+    fn damped_fallback(&mut self) {
+        let m = self.task.dim();
+        let n_eta = self.grad.len();
+        let mu2 = self.settings.fallback_damping.powi(2);
+        let mut gram = nalgebra::Matrix6::identity();
+        for a in 0..m {
+            for c in 0..=a {
+                let s = self.jt.row(a).dot(&self.jt.row(c));
+                gram[(a, c)] = s;
+                gram[(c, a)] = s;
+            }
+            gram[(a, a)] += mu2;
+        }
+        let Some(chol) = gram.cholesky() else {
+            self.cmd.u.iter_mut().for_each(|v| *v = f64::NAN);
+            return;
+        };
+        let g = |c: usize, s: &Self| -s.grad[c] / s.settings.weights[c];
+        let mut y = nalgebra::Vector6::zeros();
+        for i in 0..m {
+            let jg: f64 = (0..n_eta).map(|c| self.jt[(i, c)] * g(c, self)).sum();
+            y[i] = self.b[i] - jg;
+        }
+        chol.solve_mut(&mut y);
+        for c in 0..n_eta {
+            let mut v = g(c, self);
+            for i in 0..m {
+                v += self.jt[(i, c)] * y[i];
+            }
+            self.cmd.u[c] = v;
+        }
+        self.cmd.u[n_eta..].iter_mut().for_each(|z| *z = 0.0);
+        let mut scale: f64 = 1.0;
+        for (i, u) in self.cmd.u.iter().enumerate() {
+            let (lo, hi) = (self.settings.velocity.lower[i], self.settings.velocity.upper[i]);
+            if *u > hi && *u > 0.0 {
+                scale = scale.min(hi / u);
+            } else if *u < lo && *u < 0.0 {
+                scale = scale.min(lo / u);
+            }
+        }
+        self.cmd.u.iter_mut().for_each(|v| *v *= scale.max(0.0));
+    }
+
+    fn cycle(&mut self, q: &[f64], t: f64) -> Result<()> {
+        self.kin.update(q)?;
+        if let Some(w) = self.world.as_mut() {
+            w.update(&self.kin, t)?;
+        }
+        let r = self.reference.sample(t);
+        self.task.evaluate(&self.kin, &r, &mut self.e, &mut self.b);
+        self.kin.task_jacobian_into(self.task.rows(), &mut self.jt)?;
+        let p = self
+            .criteria
+            .evaluate(&mut self.kin, self.world.as_ref(), &mut self.grad)?;
+        self.fill_inequalities();
+
+        let first = self.solve(self.settings.soft_task);
+        let status = if self.accept(first) {
+            if first == SolverStatus::Solved { ControlStatus::Solved } else { ControlStatus::AlmostSolved }
+        } else {
+            let reason = status_name(first);
+            let soft_ok = if self.soft.is_some() {
+                let s = self.solve(true);
+                self.accept(s)
+            } else {
+                false
+            };
+            if soft_ok {
+                ControlStatus::FellBack {
+                    fallback: Fallback::SoftTask,
+                    reason,
+                }
+            } else {
+                self.damped_fallback();
+                if self.cmd.u.iter().all(|v| v.is_finite()) {
+                    ControlStatus::FellBack {
+                        fallback: Fallback::DampedPseudoInverse,
+                        reason,
+                    }
+                } else {
+                    self.cmd.u.iter_mut().for_each(|v| *v = 0.0);
+                    ControlStatus::FellBack {
+                        fallback: Fallback::SafeStop,
+                        reason,
+                    }
+                }
+            }
+        };
+        self.max_violation = self.check_rows();
+        self.u_prev.copy_from_slice(&self.cmd.u);
+        let rows = self.task.rows();
+        self.cmd.status = status;
+        self.cmd.diagnostics = Diagnostics {
+            error_norm: self.e.iter().map(|v| v * v).sum::<f64>().sqrt(),
+            manipulability: self.kin.manipulability(rows),
+            arm_manipulability: self.kin.arm_manipulability(rows),
+            min_distance: self.world.as_ref().and_then(|w| w.min_distance()),
+            criterion: p,
+        };
+        Ok(())
+    }
+}
+
+impl Controller for QpController {
+    fn name(&self) -> &str {
+        "qp"
+    }
+
+    fn robot(&self) -> &MobileManipulator {
+        self.kin.robot()
+    }
+
+    fn control(&mut self, q: &[f64], t: f64) -> Result<&Command> {
+        if !t.is_finite() {
+            return Err(Error::NonFinite {
+                what: "time t".into(),
+                index: 0,
+                value: t,
+            });
+        }
+        self.cycle(q, t)?;
+        Ok(&self.cmd)
+    }
+}
