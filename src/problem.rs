@@ -41,8 +41,8 @@ use serde::Deserialize;
 
 use crate::collision::{CollisionWorld, Obstacle, ObstacleShape};
 use crate::control::{
-    AccelerationLimit, Controller, ObstacleDamper, PinvController, PinvSettings, PseudoInverse, QpController, QpSettings,
-    WheelSpeedLimits,
+    AccelerationLimit, Controller, ObstacleDamper, PinvController, PinvSettings, PseudoInverse, QpController,
+    QpSettings, WheelSpeedLimits,
 };
 use crate::criteria::{Criterion, CriterionKind};
 use crate::error::{Error, Result};
@@ -826,7 +826,10 @@ impl Scenario {
                     ("solver", c.solver.is_some()),
                 ];
                 if let Some((name, _)) = qp_only.iter().find(|(_, set)| *set) {
-                    return Err(Error::param(format!("controller.{name}"), "applies only to kind = \"qp\""));
+                    return Err(Error::param(
+                        format!("controller.{name}"),
+                        "applies only to kind = \"qp\"",
+                    ));
                 }
                 let pseudo_inverse = match c.pseudo_inverse {
                     PinvKind::Exact => PseudoInverse::Exact,

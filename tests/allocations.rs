@@ -134,3 +134,53 @@ fn pseudo_inverse_control_cycle_does_not_allocate() {
         );
     }
 }
+
+#[test]
+fn qp_control_cycle_allocations() {
+    let s = tandem::problem::Scenario::from_file(problems_dir().join("..").join("qp_q2_obstacle.toml")).unwrap();
+    let mut c = s.qp_controller().unwrap();
+    use tandem::control::Controller;
+    let mut q = s.q0.clone();
+    let mut next = q.clone();
+    c.control(&q, 0.0).unwrap();
+    let before = allocations();
+    for k in 0..100 {
+        let cmd = c.control(&q, k as f64 * 0.01).unwrap();
+        s.robot.integrate(&q, &cmd.u, 0.01, &mut next).unwrap();
+        q.copy_from_slice(&next);
+    }
+    let after = allocations();
+    // Clarabel's own per-solve allocations (its internal timers), measured on
+    // a bare persistent solver: tandem's code must add none.
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
+    let p = CscMatrix::new(2, 2, vec![0, 1, 2], vec![0, 1], vec![1.0, 1.0]);
+    let a = CscMatrix::new(1, 2, vec![0, 1, 2], vec![0, 0], vec![1.0, 1.0]);
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .build()
+        .unwrap();
+    let mut bare = DefaultSolver::new(
+        &p,
+        &[0.0, 0.0],
+        &a,
+        &[1.0],
+        &[SupportedConeT::NonnegativeConeT(1)],
+        settings,
+    )
+    .unwrap();
+    bare.solve();
+    let b0 = allocations();
+    for _ in 0..100 {
+        bare.solve();
+    }
+    let per_solve = (allocations() - b0) / 100;
+    assert!(per_solve <= 2, "a bare Clarabel solve allocates {per_solve} times");
+    assert_eq!(
+        after - before,
+        100 * per_solve,
+        "100 QP cycles (one solve each) allocated {} times; Clarabel alone {per_solve} per solve",
+        after - before
+    );
+}

@@ -10,7 +10,8 @@ mod qp;
 
 pub use pinv::{PinvController, PinvSettings, PseudoInverse};
 pub use qp::{
-    AccelerationLimit, JointLimitDamper, ObstacleDamper, QpController, QpSettings, SolverSettings, VelocityBounds, WheelSpeedLimits,
+    AccelerationLimit, JointLimitDamper, ObstacleDamper, QpController, QpSettings, SolverSettings, VelocityBounds,
+    WheelSpeedLimits,
 };
 
 use crate::error::Result;

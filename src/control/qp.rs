@@ -173,7 +173,8 @@ impl QpSettings {
             slack_weight: 1e6,
             weights: vec![1.0; robot.n_u()],
             velocity: VelocityBounds { lower, upper },
-            wheel_speed: (w.is_finite() && !robot.platform().wheels().is_empty()).then_some(WheelSpeedLimits { max: w }),
+            wheel_speed: (w.is_finite() && !robot.platform().wheels().is_empty())
+                .then_some(WheelSpeedLimits { max: w }),
             joint_limits: None,
             obstacles: None,
             acceleration: None,
@@ -260,7 +261,11 @@ impl QpSettings {
             pos("controller.acceleration period", a.period)?;
         }
         let s = &self.solver;
-        for (n, v) in [("tol_gap_abs", s.tol_gap_abs), ("tol_gap_rel", s.tol_gap_rel), ("tol_feas", s.tol_feas)] {
+        for (n, v) in [
+            ("tol_gap_abs", s.tol_gap_abs),
+            ("tol_gap_rel", s.tol_gap_rel),
+            ("tol_feas", s.tol_feas),
+        ] {
             pos(&format!("controller.solver.{n}"), v)?;
         }
         if s.max_iter == 0 {
@@ -281,7 +286,12 @@ enum Row {
     /// `±W_w η_p ≤ Φ`.
     Wheel { w: usize, upper: bool },
     /// Damper on u index `i` (arm joint or steering angle `k` of `q`).
-    Damper { i: usize, k: usize, upper: bool, steering: bool },
+    Damper {
+        i: usize,
+        k: usize,
+        upper: bool,
+        steering: bool,
+    },
     /// Obstacle pair.
     Obstacle { pair: usize },
 }
@@ -299,7 +309,10 @@ struct Problem {
 
 impl std::fmt::Debug for Problem {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Problem").field("n_x", &self.n_x).field("soft", &self.soft).finish()
+        f.debug_struct("Problem")
+            .field("n_x", &self.n_x)
+            .field("soft", &self.soft)
+            .finish()
     }
 }
 
@@ -366,7 +379,11 @@ impl QpController {
         if task.dim() > robot.n_eta() {
             return Err(Error::param(
                 "task",
-                format!("task dimension {} exceeds the degree of mobility Δm = {}", task.dim(), robot.n_eta()),
+                format!(
+                    "task dimension {} exceeds the degree of mobility Δm = {}",
+                    task.dim(),
+                    robot.n_eta()
+                ),
             ));
         }
         let kin = Kinematics::new(robot);
@@ -377,10 +394,17 @@ impl QpController {
             Some(CollisionWorld::new(robot, obstacles)?)
         };
         if (criteria.needs_distances() || settings.obstacles.is_some()) && world.is_none() {
-            return Err(Error::param("controller", "obstacle criteria or dampers need obstacles"));
+            return Err(Error::param(
+                "controller",
+                "obstacle criteria or dampers need obstacles",
+            ));
         }
         let (m, n_eta, n_u) = (task.dim(), robot.n_eta(), robot.n_u());
-        let (dm, na, ds) = (robot.platform().mobility(), robot.arm().dof(), robot.platform().steerability());
+        let (dm, na, ds) = (
+            robot.platform().mobility(),
+            robot.arm().dof(),
+            robot.platform().steerability(),
+        );
         // Row layout (fixed).
         let mut rows = Vec::new();
         for i in 0..n_u {
@@ -401,20 +425,40 @@ impl QpController {
             let ao = robot.arm_offset();
             for a in 0..na {
                 if j.min[a].is_finite() {
-                    rows.push(Row::Damper { i: dm + a, k: ao + a, upper: false, steering: false });
+                    rows.push(Row::Damper {
+                        i: dm + a,
+                        k: ao + a,
+                        upper: false,
+                        steering: false,
+                    });
                 }
                 if j.max[a].is_finite() {
-                    rows.push(Row::Damper { i: dm + a, k: ao + a, upper: true, steering: false });
+                    rows.push(Row::Damper {
+                        i: dm + a,
+                        k: ao + a,
+                        upper: true,
+                        steering: false,
+                    });
                 }
             }
             let l = robot.platform().limits();
             let so = robot.steering_offset();
             for s in 0..ds {
                 if l.steering_min[s].is_finite() {
-                    rows.push(Row::Damper { i: n_eta + s, k: so + s, upper: false, steering: true });
+                    rows.push(Row::Damper {
+                        i: n_eta + s,
+                        k: so + s,
+                        upper: false,
+                        steering: true,
+                    });
                 }
                 if l.steering_max[s].is_finite() {
-                    rows.push(Row::Damper { i: n_eta + s, k: so + s, upper: true, steering: true });
+                    rows.push(Row::Damper {
+                        i: n_eta + s,
+                        k: so + s,
+                        upper: true,
+                        steering: true,
+                    });
                 }
             }
         }
@@ -531,6 +575,11 @@ impl QpController {
         self.world.as_ref()
     }
 
+    /// The command of the last cycle.
+    pub fn last_command(&self) -> &Command {
+        &self.cmd
+    }
+
     /// The settings.
     pub fn settings(&self) -> &QpSettings {
         &self.settings
@@ -591,7 +640,15 @@ impl QpController {
     /// `(P, q, A, b, cones)` — for building an independent solver (tests,
     /// debugging). Allocates.
     #[allow(clippy::type_complexity)]
-    pub fn clarabel_problem(&self) -> (CscMatrix<f64>, Vec<f64>, CscMatrix<f64>, Vec<f64>, Vec<SupportedConeT<f64>>) {
+    pub fn clarabel_problem(
+        &self,
+    ) -> (
+        CscMatrix<f64>,
+        Vec<f64>,
+        CscMatrix<f64>,
+        Vec<f64>,
+        Vec<SupportedConeT<f64>>,
+    ) {
         let p = &self.primary;
         let m = self.task.dim();
         let n_u = self.u_prev.len();
@@ -654,13 +711,23 @@ impl QpController {
                     for (c, gc) in g.iter_mut().enumerate().take(dm) {
                         self.wheel_unit.iter_mut().for_each(|v| *v = 0.0);
                         self.wheel_unit[c] = 1.0;
-                        robot.platform().wheel_rates_into(beta, &self.wheel_unit, &mut self.wheel_rates);
-                        *gc = if upper { self.wheel_rates[w] } else { -self.wheel_rates[w] };
+                        robot
+                            .platform()
+                            .wheel_rates_into(beta, &self.wheel_unit, &mut self.wheel_rates);
+                        *gc = if upper {
+                            self.wheel_rates[w]
+                        } else {
+                            -self.wheel_rates[w]
+                        };
                     }
                     self.h[r] = self.settings.wheel_speed.map_or(1.0, |l| l.max);
                 }
                 Row::Damper { i, k, upper, steering } => {
-                    let j = self.settings.joint_limits.as_ref().expect("damper rows exist only with joint limits");
+                    let j = self
+                        .settings
+                        .joint_limits
+                        .as_ref()
+                        .expect("damper rows exist only with joint limits");
                     let (lo, hi) = if steering {
                         let l = robot.platform().limits();
                         (l.steering_min[k - so], l.steering_max[k - so])
@@ -825,7 +892,11 @@ impl QpController {
 
         let first = self.solve(self.settings.soft_task);
         let status = if self.accept(first) {
-            if first == SolverStatus::Solved { ControlStatus::Solved } else { ControlStatus::AlmostSolved }
+            if first == SolverStatus::Solved {
+                ControlStatus::Solved
+            } else {
+                ControlStatus::AlmostSolved
+            }
         } else {
             let reason = status_name(first);
             let soft_ok = if self.soft.is_some() {

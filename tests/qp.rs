@@ -1,0 +1,500 @@
+//! The QP controller (SPEC §7, §9 "QP approach", §10.8–9): equivalence with
+//! the closed forms T1–T3, persistent vs freshly built solver, constraint
+//! satisfaction, the Q2/Q2b/Q3 outcomes and the fallback chain.
+
+mod common;
+
+use common::*;
+use nalgebra::{DMatrix, DVector};
+use proptest::prelude::{ProptestConfig, Strategy, prop_assert, proptest};
+use tandem::collision::{Obstacle, ObstacleShape};
+use tandem::control::{
+    ControlStatus, Controller, Fallback, ObstacleDamper, PinvController, PinvSettings, QpController, QpSettings,
+};
+use tandem::criteria::{Criterion, CriterionKind};
+use tandem::problem::Scenario;
+use tandem::sim::{LogRow, simulate};
+use tandem::task::Task;
+use tandem::trajectory::{OrientationPath, PositionPath, Reference, TimeLaw};
+use tandem::{Measure, TaskRows};
+
+fn scenario(name: &str) -> Scenario {
+    Scenario::from_file(problems_dir().join("..").join(name)).unwrap()
+}
+
+fn reference() -> Reference {
+    Reference {
+        position: PositionPath::Line {
+            start: nalgebra::Vector3::new(0.5, 0.5, 0.8),
+            end: nalgebra::Vector3::new(1.5, -0.5, 1.0),
+            start_time: 0.0,
+            duration: 5.0,
+            time_law: TimeLaw::Quintic,
+        },
+        orientation: OrientationPath::Constant {
+            rotation: nalgebra::Matrix3::identity(),
+        },
+    }
+}
+
+fn criteria(robot: &tandem::MobileManipulator, rows: TaskRows) -> Vec<Criterion> {
+    let na = robot.arm().dof();
+    vec![
+        Criterion {
+            kind: CriterionKind::JointCentering {
+                target: vec![0.3; na],
+                range: vec![1.0; na],
+            },
+            gain: 0.7,
+        },
+        Criterion {
+            kind: CriterionKind::Manipulability {
+                measure: Measure::Whole,
+                rows,
+            },
+            gain: 0.5,
+        },
+    ]
+}
+
+/// QP settings without any inequality and with tight tolerances.
+fn unconstrained(robot: &tandem::MobileManipulator) -> QpSettings {
+    let mut s = QpSettings::for_robot(robot);
+    s.velocity.lower = vec![f64::NEG_INFINITY; robot.n_u()];
+    s.velocity.upper = vec![f64::INFINITY; robot.n_u()];
+    s.wheel_speed = None;
+    s.solver.tol_gap_abs = 1e-10;
+    s.solver.tol_gap_rel = 1e-10;
+    s.solver.tol_feas = 1e-10;
+    s
+}
+
+const CASES: [(&str, TaskRows); 3] = [
+    ("pmm2r.toml", TaskRows::PlanarPosition),
+    ("frankie.toml", TaskRows::Pose),
+    ("omni_panda.toml", TaskRows::Position),
+];
+
+#[test]
+fn t1_hard_qp_without_inequalities_is_the_pseudo_inverse_law() {
+    for (file, rows) in CASES {
+        let robot = robot_file(file);
+        let task = Task::new(rows, &[2.0], 2.0).unwrap();
+        let settings = unconstrained(&robot);
+        let mut qp = QpController::new(
+            &robot,
+            task.clone(),
+            reference(),
+            criteria(&robot, rows),
+            vec![],
+            settings,
+        )
+        .unwrap();
+        assert_eq!(qp.n_inequalities(), 0);
+        let mut pinv = PinvController::new(
+            &robot,
+            task,
+            reference(),
+            criteria(&robot, rows),
+            vec![],
+            PinvSettings::default(),
+        )
+        .unwrap();
+        let mut rng = Rng::new(81);
+        for _ in 0..20 {
+            let q = random_q(&robot, &mut rng);
+            let t = rng.uniform(0.0, 5.0);
+            let a = qp.control(&q, t).unwrap().clone();
+            let b = pinv.control(&q, t).unwrap();
+            assert_eq!(a.status, ControlStatus::Solved);
+            let err = a.u.iter().zip(&b.u).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+            assert!(err <= 1e-7, "{file}: ‖η_QP − η_pinv‖∞ = {err:e}");
+        }
+    }
+}
+
+#[test]
+fn t2_weighted_hard_qp_is_the_weighted_pseudo_inverse() {
+    for (file, rows) in CASES {
+        let robot = robot_file(file);
+        let mut rng = Rng::new(82);
+        let mut settings = unconstrained(&robot);
+        settings.weights = rng.vec(robot.n_u(), 0.2, 5.0);
+        let task = Task::new(rows, &[2.0], 2.0).unwrap();
+        let mut qp = QpController::new(
+            &robot,
+            task,
+            reference(),
+            criteria(&robot, rows),
+            vec![],
+            settings.clone(),
+        )
+        .unwrap();
+        for _ in 0..20 {
+            let q = random_q(&robot, &mut rng);
+            let eta = DVector::from_column_slice(qp.control(&q, 1.0).unwrap().eta());
+            let j = qp.task_jacobian().clone();
+            let b = DVector::from_column_slice(qp.velocity_reference());
+            let c = DVector::from_column_slice(qp.criterion_gradient());
+            let n = j.ncols();
+            let qinv = DMatrix::from_diagonal(&DVector::from_iterator(
+                n,
+                settings.weights[..n].iter().map(|w| 1.0 / w),
+            ));
+            let g = -&qinv * &c;
+            let jq = &qinv * j.transpose() * (&j * &qinv * j.transpose()).try_inverse().unwrap();
+            let expected = &jq * &b + (DMatrix::identity(n, n) - &jq * &j) * &g;
+            let err = (&eta - &expected).abs().max();
+            assert!(err <= 1e-7, "{file}: T2 error {err:e}");
+        }
+    }
+}
+
+#[test]
+fn t3_soft_qp_is_damped_least_squares_on_the_residual() {
+    for (file, rows) in CASES {
+        let robot = robot_file(file);
+        for lambda in [1e2, 1e4, 1e6] {
+            let mut settings = unconstrained(&robot);
+            settings.soft_task = true;
+            settings.slack_weight = lambda;
+            let task = Task::new(rows, &[2.0], 2.0).unwrap();
+            let mut qp =
+                QpController::new(&robot, task, reference(), criteria(&robot, rows), vec![], settings).unwrap();
+            let mut rng = Rng::new(83);
+            for _ in 0..10 {
+                let q = random_q(&robot, &mut rng);
+                let eta = DVector::from_column_slice(qp.control(&q, 2.0).unwrap().eta());
+                let j = qp.task_jacobian().clone();
+                let b = DVector::from_column_slice(qp.velocity_reference());
+                let g = -DVector::from_column_slice(qp.criterion_gradient());
+                let m = j.nrows();
+                let inner = (&j * j.transpose() + DMatrix::identity(m, m) / lambda)
+                    .try_inverse()
+                    .unwrap();
+                let expected = &g + j.transpose() * inner * (&b - &j * &g);
+                let err = (&eta - &expected).abs().max();
+                assert!(err <= 1e-7, "{file} λ = {lambda}: T3 error {err:e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn persistent_solver_equals_a_fresh_one_over_a_trajectory() {
+    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver};
+    let s = scenario("qp_q2_obstacle.toml");
+    let mut qp = s.qp_controller().unwrap();
+    let mut q = s.q0.clone();
+    let mut next = q.clone();
+    let mut worst: f64 = 0.0;
+    let mut binding = 0;
+    for k in 0..2400 {
+        let t = k as f64 * 0.01;
+        let u = qp.control(&q, t).unwrap().u.clone();
+        binding += qp.binding_dampers();
+        let (p, qv, a, b, cones) = qp.clarabel_problem();
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .equilibrate_enable(false)
+            .build()
+            .unwrap();
+        let mut fresh = DefaultSolver::new(&p, &qv, &a, &b, &cones, settings).unwrap();
+        fresh.solve();
+        let d = u
+            .iter()
+            .zip(&fresh.solution.x)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        worst = worst.max(d);
+        s.robot.integrate(&q, &u, 0.01, &mut next).unwrap();
+        q.copy_from_slice(&next);
+    }
+    assert!(worst <= 1e-7, "persistent vs fresh: {worst:e}");
+    assert!(binding > 0, "the trajectory must exercise binding damper rows");
+}
+
+fn run(s: &Scenario) -> (Vec<LogRow>, usize, usize, f64) {
+    // Runs with the scenario's QP controller, recording damper activity.
+    let mut qp = s.qp_controller().unwrap();
+    let mut monitor = s.monitor().unwrap();
+    let mut active = 0;
+    let mut binding = 0;
+    let mut worst = f64::NEG_INFINITY;
+    struct Probe<'a> {
+        qp: &'a mut QpController,
+        active: &'a mut usize,
+        binding: &'a mut usize,
+        worst: &'a mut f64,
+    }
+    impl Controller for Probe<'_> {
+        fn name(&self) -> &str {
+            "qp"
+        }
+        fn robot(&self) -> &tandem::MobileManipulator {
+            self.qp.robot()
+        }
+        fn control(&mut self, q: &[f64], t: f64) -> tandem::Result<&tandem::control::Command> {
+            self.qp.control(q, t)?;
+            *self.active += self.qp.active_dampers();
+            *self.binding += usize::from(self.qp.binding_dampers() > 0);
+            *self.worst = self.worst.max(self.qp.max_violation());
+            Ok(self.qp.last_command())
+        }
+    }
+    let mut probe = Probe {
+        qp: &mut qp,
+        active: &mut active,
+        binding: &mut binding,
+        worst: &mut worst,
+    };
+    let out = simulate(&mut probe, &mut monitor, &s.q0, &s.simulation, &mut |_| {}).unwrap();
+    assert!(out.error.is_none());
+    (out.rows, active, binding, worst)
+}
+
+fn max_error_after(rows: &[LogRow], t0: f64) -> f64 {
+    rows.iter()
+        .filter(|r| r.t > t0)
+        .map(|r| r.error_norm)
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn q2_dampers_keep_the_robot_clear_and_track() {
+    let (rows, active, binding, worst) = run(&scenario("qp_q2_obstacle.toml"));
+    let d = rows.iter().filter_map(|r| r.min_distance).fold(f64::INFINITY, f64::min);
+    assert!(d >= 0.1 - 1e-3 && (d - 0.1018).abs() < 1e-3, "Q2 d_min = {d}");
+    assert!(
+        active > 100 && binding > 0,
+        "damper rows active {active}, binding steps {binding}"
+    );
+    assert!(worst <= 1e-6, "max row violation {worst:e}");
+    let e = max_error_after(&rows, 3.0);
+    assert!(e <= 1e-3, "max‖e‖ (t > 3 s) = {e:e}");
+    assert!(rows.iter().all(|r| r.status == "solved" || r.status == "almost_solved"));
+    // Joint limits hold after integration: q2 ≥ 0.3 + ρ_s − tol.
+    assert!(rows.iter().all(|r| r.q[4] >= 0.35 - 1e-3));
+}
+
+#[test]
+fn q2b_dampers_alone_brake_but_do_not_steer() {
+    let (rows, _, binding, worst) = run(&scenario("qp_q2b_dampers_only.toml"));
+    let d = rows.iter().filter_map(|r| r.min_distance).fold(f64::INFINITY, f64::min);
+    assert!(d >= 0.1 - 1e-3 && (d - 0.1001).abs() < 1e-3, "Q2b d_min = {d}");
+    let e = max_error_after(&rows, 3.0);
+    assert!((e - 4.8e-2).abs() < 5e-3, "max‖e‖ (t > 3 s) = {e:e}");
+    assert!(binding > 0 && worst <= 1e-6);
+}
+
+#[test]
+fn q3_joint_damper_prevents_the_g3_pathology() {
+    let (rows, _, binding, _) = run(&scenario("qp_q3_manipulability.toml"));
+    let w = rows.iter().map(|r| r.manipulability).sum::<f64>() / rows.len() as f64;
+    assert!((w - 1.522).abs() < 2e-3 && w > 1.038, "mean w = {w}");
+    let q2 = rows.iter().map(|r| r.q[4]).fold(f64::INFINITY, f64::min);
+    assert!((q2 - 0.550).abs() < 1e-3, "min q2 = {q2}");
+    assert!(max_error_after(&rows, 3.0) <= 1e-3 && binding > 0);
+}
+
+#[test]
+fn an_obstacle_on_the_path_with_the_hard_task_falls_back() {
+    // The blackboard reference passes through a ball: the hard task and the
+    // damper conflict once the EE approaches it.
+    let robot = robot_file("pmm2r.toml");
+    let task = Task::new(TaskRows::PlanarPosition, &[2.0], 2.0).unwrap();
+    let reference = Reference {
+        position: PositionPath::Line {
+            start: nalgebra::Vector3::new(0.2, 0.8, 0.0),
+            end: nalgebra::Vector3::new(3.2, 0.8, 0.0),
+            start_time: 0.0,
+            duration: 10.0,
+            time_law: TimeLaw::Linear,
+        },
+        orientation: OrientationPath::Constant {
+            rotation: nalgebra::Matrix3::identity(),
+        },
+    };
+    let ball = Obstacle::new(
+        "ball",
+        ObstacleShape::Ball { radius: 0.1 },
+        tandem::math::transform_from_xyz_rpy([1.5, 0.8, 0.0], [0.0; 3]),
+    );
+    let mut settings = QpSettings::for_robot(&robot);
+    settings.obstacles = Some(ObstacleDamper {
+        influence: 0.3,
+        stopping: 0.1,
+        gain: 1.0,
+    });
+    let mut qp = QpController::new(&robot, task, reference, vec![], vec![ball], settings).unwrap();
+    let mut q = vec![0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_4, std::f64::consts::FRAC_PI_2];
+    let mut next = q.clone();
+    let mut fell_back = 0;
+    for k in 0..1000 {
+        let cmd = qp.control(&q, k as f64 * 0.01).unwrap().clone();
+        assert!(cmd.u.iter().all(|v| v.is_finite()));
+        if let ControlStatus::FellBack { fallback, reason } = cmd.status {
+            assert_eq!(fallback, Fallback::SoftTask, "reason {reason}");
+            assert!(
+                reason.contains("Infeasible") || reason.contains("Almost") || reason.contains("Iterations"),
+                "{reason}"
+            );
+            fell_back += 1;
+        }
+        robot.integrate(&q, &cmd.u, 0.01, &mut next).unwrap();
+        q.copy_from_slice(&next);
+    }
+    assert!(fell_back > 0, "the hard task must become infeasible at the obstacle");
+    let d = qp.world().unwrap().min_distance().unwrap();
+    assert!(d > 0.0, "the soft fallback still keeps clear: d = {d}");
+}
+
+#[test]
+fn conflicting_inequalities_fall_back_to_the_damped_law_within_bounds() {
+    // q2 starts below its lower limit: the damper demands q̇2 ≥ 3 rad/s while
+    // the velocity bound allows 1.5 rad/s — no u satisfies both, even with a
+    // soft task.
+    let s = scenario("qp_q3_manipulability.toml");
+    let mut qp = s.qp_controller().unwrap();
+    let q = [0.0, 0.0, 0.0, 0.785, -1.0];
+    let cmd = qp.control(&q, 0.0).unwrap().clone();
+    match cmd.status {
+        ControlStatus::FellBack {
+            fallback: Fallback::DampedPseudoInverse,
+            reason,
+        } => assert!(reason.contains("Infeasible"), "{reason}"),
+        other => panic!("expected the damped fallback, got {other:?}"),
+    }
+    let (lo, hi) = (&qp.settings().velocity.lower, &qp.settings().velocity.upper);
+    assert!(
+        cmd.u
+            .iter()
+            .zip(lo.iter().zip(hi))
+            .all(|(u, (l, h))| *u >= l - 1e-12 && *u <= h + 1e-12)
+    );
+    assert!(cmd.u.iter().any(|u| u.abs() > 1e-6), "the fallback still moves");
+}
+
+#[test]
+fn bad_qp_settings_are_rejected() {
+    let robot = robot_file("pmm2r.toml");
+    let task = Task::new(TaskRows::PlanarPosition, &[2.0], 2.0).unwrap();
+    let mut cases: Vec<(&str, QpSettings)> = vec![];
+    let base = QpSettings::for_robot(&robot);
+    let mut s = base.clone();
+    s.weights = vec![1.0; 3];
+    cases.push(("weights length", s));
+    let mut s = base.clone();
+    s.weights[0] = 0.0;
+    cases.push(("zero weight", s));
+    let mut s = base.clone();
+    s.slack_weight = -1.0;
+    cases.push(("slack weight", s));
+    let mut s = base.clone();
+    s.solver.max_iter = 0;
+    cases.push(("max_iter", s));
+    let mut s = base.clone();
+    s.velocity.lower[0] = 0.1;
+    cases.push(("bounds exclude zero", s));
+    let mut s = base.clone();
+    s.joint_limits = Some(QpSettings::joint_damper(&robot, 0.1, 0.2, 1.0));
+    cases.push(("stopping ≥ influence", s));
+    let mut s = base;
+    s.obstacles = Some(ObstacleDamper {
+        influence: 0.3,
+        stopping: 0.1,
+        gain: 1.0,
+    });
+    cases.push(("dampers without obstacles", s));
+    for (what, s) in cases {
+        let err = QpController::new(&robot, task.clone(), reference(), vec![], vec![], s).err();
+        assert!(err.is_some(), "{what}: accepted");
+    }
+}
+
+/// A PMM-2R-like robot with random geometry and a disc placed right next to
+/// the platform's path, so that the dampers must act.
+fn random_case() -> impl Strategy<Value = (f64, f64, f64, f64, f64, f64)> {
+    (
+        0.1..0.3f64,
+        0.4..0.6f64,
+        0.4..0.6f64,
+        0.6..1.8f64,
+        0.0..0.08f64,
+        0.05..0.15f64,
+    )
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(10))]
+
+    #[test]
+    fn constraints_hold_at_every_step_and_after_integration((a, l1, l2, x_obs, gap, r_obs) in random_case()) {
+        let text = std::fs::read_to_string(problems_dir().join("pmm2r.toml")).unwrap()
+            .replace("xyz = [0.2, 0.0, 0.0]", &format!("xyz = [{a}, 0.0, 0.0]"))
+            .replace("d = 0.5,", &format!("d = {l1},"))
+            .replace("tool = { xyz = [0.5, 0.0, 0.0] }", &format!("tool = {{ xyz = [{l2}, 0.0, 0.0] }}"));
+        let robot = tandem::MobileManipulator::from_toml_str(&text, &problems_dir()).unwrap();
+        let task = Task::new(TaskRows::PlanarPosition, &[2.0], 2.0).unwrap();
+        let reference = Reference {
+            position: PositionPath::Line {
+                start: nalgebra::Vector3::new(a, l1 + 0.3, 0.0),
+                end: nalgebra::Vector3::new(a + 2.5, l1 + 0.3, 0.0),
+                start_time: 0.0,
+                duration: 10.0,
+                time_law: TimeLaw::Quintic,
+            },
+            orientation: OrientationPath::Constant { rotation: nalgebra::Matrix3::identity() },
+        };
+        // Free run (no dampers) to find where the platform goes; the disc is
+        // then put across that path at x_obs, overlapping the platform by
+        // `gap`, so that the dampers must act.
+        let q_start = vec![0.0, 0.0, 0.0, 0.3, 1.2];
+        let path_y = {
+            let mut free = QpController::new(&robot, task.clone(), reference.clone(), vec![], vec![], QpSettings::for_robot(&robot)).unwrap();
+            let (mut q, mut next) = (q_start.clone(), q_start.clone());
+            let mut best = (f64::INFINITY, 0.0);
+            for k in 0..1100 {
+                let u = free.control(&q, k as f64 * 0.01).unwrap().u.clone();
+                robot.integrate(&q, &u, 0.01, &mut next).unwrap();
+                q.copy_from_slice(&next);
+                if (q[0] - x_obs).abs() < best.0 {
+                    best = ((q[0] - x_obs).abs(), q[1]);
+                }
+            }
+            best.1
+        };
+        let y_obs = path_y - (0.25 + r_obs) + gap;
+        let disc = Obstacle::new("disc", ObstacleShape::Cylinder { half_height: 1.0, radius: r_obs },
+            tandem::math::transform_from_xyz_rpy([x_obs, y_obs, 0.0], [0.0; 3]));
+        let mut settings = QpSettings::for_robot(&robot);
+        settings.soft_task = true;
+        settings.obstacles = Some(ObstacleDamper { influence: 0.3, stopping: 0.1, gain: 1.0 });
+        let mut jl = QpSettings::joint_damper(&robot, 0.3, 0.05, 1.0);
+        jl.min[1] = 0.3;
+        jl.max[1] = 2.8;
+        settings.joint_limits = Some(jl);
+        let mut qp = QpController::new(&robot, task, reference, vec![], vec![disc], settings).unwrap();
+        let mut q = q_start.clone();
+        let mut next = q.clone();
+        let mut binding = 0;
+        let mut dmin = f64::INFINITY;
+        for k in 0..1100 {
+            let cmd = qp.control(&q, k as f64 * 0.01).unwrap().clone();
+            let ok = matches!(cmd.status, ControlStatus::Solved | ControlStatus::AlmostSolved);
+            prop_assert!(ok, "status {:?}", cmd.status);
+            prop_assert!(qp.max_violation() <= 1e-6, "row violated by {}", qp.max_violation());
+            let (g, h) = qp.inequalities();
+            let u = DVector::from_column_slice(&cmd.u);
+            let lhs = &g * &u;
+            prop_assert!(lhs.iter().zip(&h).all(|(l, h)| *l <= h + 1e-6));
+            binding += usize::from(qp.binding_dampers() > 0);
+            robot.integrate(&q, &cmd.u, 0.01, &mut next).unwrap();
+            q.copy_from_slice(&next);
+            dmin = dmin.min(qp.world().unwrap().min_distance().unwrap());
+            prop_assert!(q[4] >= 0.3 - 1e-9 && q[4] <= 2.8 + 1e-9, "q2 = {} left its limits", q[4]);
+        }
+        prop_assert!(dmin >= 0.1 - 1e-3, "closer than d_s: {dmin}");
+        prop_assert!(binding > 0, "no damper row was binding: the case proves nothing");
+    }
+}
