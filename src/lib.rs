@@ -11,6 +11,7 @@
 //! * [`robot_file`]: the TOML robot-file format and the built-in robots;
 //! * [`math`]: rigid-body helpers; [`error`]: the [`Error`] type.
 
+pub mod benchmark;
 pub mod collision;
 pub mod control;
 pub mod criteria;

@@ -1,6 +1,30 @@
 //! The `tandem` command-line tool: a thin layer over the library.
 
+use std::alloc::{GlobalAlloc, Layout, System};
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// Counts heap allocations, for `tandem bench`'s allocations_per_cycle.
+struct CountingAllocator;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: CountingAllocator = CountingAllocator;
 
 use clap::{Parser, Subcommand};
 use serde_json::json;
@@ -55,6 +79,33 @@ enum Command {
     },
     /// List the built-in robots.
     Robots,
+    /// Run the pseudo-inverse and the QP controllers on the same scenario and
+    /// write DIR/pinv/*, DIR/qp/*, DIR/comparison.md (side-by-side table),
+    /// DIR/comparison.json and DIR/comparison.svg (overlaid time plots).
+    Compare {
+        /// Scenario file (TOML). Its [controller] table gives the QP settings
+        /// (kind = "qp") or the pseudo-inverse settings (kind = "pinv"); the
+        /// other controller uses its defaults on the same task and criteria.
+        problem: String,
+        /// Output folder (default: out/<scenario name>-compare).
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+    },
+    /// Time both controllers' control cycles on the same seeded random states,
+    /// interleaved, in one process; print one JSON object (medians, p99 and
+    /// maxima in µs, the QP/pseudo-inverse median ratio, QP iterations and
+    /// heap allocations per cycle).
+    Bench {
+        /// Robot file or built-in robot (default frankie).
+        #[arg(default_value = "frankie")]
+        robot: String,
+        /// Number of seeded spherical obstacles.
+        #[arg(long, default_value_t = 10)]
+        obstacles: usize,
+        /// Number of control cycles per controller.
+        #[arg(long, default_value_t = 2000)]
+        cycles: usize,
+    },
 }
 
 fn main() -> ExitCode {
@@ -72,6 +123,12 @@ fn main() -> ExitCode {
         Some(Command::Run { problem, out, quiet }) => run(&problem, out, quiet),
         Some(Command::Inspect { robot }) => inspect(&robot),
         Some(Command::Kinematics { robot, q }) => kinematics(&robot, &q),
+        Some(Command::Compare { problem, out }) => compare(&problem, out),
+        Some(Command::Bench {
+            robot,
+            obstacles,
+            cycles,
+        }) => bench(&robot, obstacles, cycles),
         Some(Command::Robots) => {
             for (name, text) in tandem::BUILTIN_ROBOTS {
                 let desc = text
@@ -132,6 +189,77 @@ fn run(problem: &str, out: Option<std::path::PathBuf>, quiet: bool) -> Result<()
     if let Some(e) = &report.outcome.error {
         return Err(format!("the run stopped early at t = {:.3} s: {e}", s.time_reached).into());
     }
+    Ok(())
+}
+
+fn stats(mut v: Vec<f64>) -> serde_json::Value {
+    v.sort_by(f64::total_cmp);
+    let pick = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+    json!({ "median": pick(0.5), "p99": pick(0.99), "max": v[v.len() - 1] })
+}
+
+fn bench(robot: &str, obstacles: usize, cycles: usize) -> Result<(), Box<dyn std::error::Error>> {
+    use tandem::control::Controller;
+    if cycles == 0 {
+        return Err("--cycles must be at least 1".into());
+    }
+    let r = load_robot(robot)?;
+    let mut b = tandem::benchmark::cycle_bench(&r, obstacles, 256, 42)?;
+    // Warm-up.
+    for q in b.states.iter().take(16) {
+        b.pinv.control(q, 0.0)?;
+        b.qp.control(q, 0.0)?;
+    }
+    let (mut tp, mut tq, mut iters) = (
+        Vec::with_capacity(cycles),
+        Vec::with_capacity(cycles),
+        Vec::with_capacity(cycles),
+    );
+    let (mut ap, mut aq) = (0usize, 0usize);
+    for k in 0..cycles {
+        let q = &b.states[k % b.states.len()];
+        let a0 = ALLOCATIONS.load(Ordering::Relaxed);
+        let t0 = std::time::Instant::now();
+        std::hint::black_box(b.pinv.control(q, 0.0)?);
+        let t1 = t0.elapsed();
+        let a1 = ALLOCATIONS.load(Ordering::Relaxed);
+        let t2 = std::time::Instant::now();
+        std::hint::black_box(b.qp.control(q, 0.0)?);
+        let t3 = t2.elapsed();
+        let a2 = ALLOCATIONS.load(Ordering::Relaxed);
+        ap += a1 - a0;
+        aq += a2 - a1;
+        tp.push(t1.as_secs_f64() * 1e6);
+        tq.push(t3.as_secs_f64() * 1e6);
+        iters.push(b.qp.iterations() as f64);
+    }
+    let (sp, sq) = (stats(tp), stats(tq));
+    let ratio = sq["median"].as_f64().unwrap_or(f64::NAN) / sp["median"].as_f64().unwrap_or(f64::NAN);
+    let out = json!({
+        "robot": r.name(),
+        "obstacles": obstacles,
+        "cycles": cycles,
+        "task_rows": tandem::benchmark::task_rows(&r).name(),
+        "qp_inequality_rows": b.qp.n_inequalities(),
+        "pinv_cycle_us": sp,
+        "qp_cycle_us": sq,
+        "ratio_median": ratio,
+        "qp_iterations_median": stats(iters)["median"],
+        "allocations_per_cycle": { "pinv": ap as f64 / cycles as f64, "qp": aq as f64 / cycles as f64 },
+    });
+    println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(())
+}
+
+fn compare(problem: &str, out: Option<std::path::PathBuf>) -> Result<(), Box<dyn std::error::Error>> {
+    let scenario = tandem::problem::Scenario::from_file(problem)?;
+    let dir = out.unwrap_or_else(|| std::path::Path::new("out").join(format!("{}-compare", scenario.name)));
+    let report = tandem::report::compare_to_dir(&scenario, &dir)?;
+    print!("{}", report.table);
+    println!(
+        "wrote {}/{{pinv/, qp/, comparison.md, comparison.json, comparison.svg}}",
+        dir.display()
+    );
     Ok(())
 }
 

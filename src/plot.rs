@@ -531,3 +531,95 @@ fn timeplots(scenario: &Scenario, rows: &[LogRow]) -> String {
     svg.push_str("</svg>\n");
     svg
 }
+
+/// Overlaid time plots of two runs (pseudo-inverse and QP): ‖e‖ (log) and,
+/// with obstacles, the minimum distance.
+pub fn write_comparison(scenario: &Scenario, pinv: &[LogRow], qp: &[LogRow], path: &Path) -> Result<()> {
+    let all = || pinv.iter().chain(qp);
+    let t_end = all().map(|r| r.t).fold(1e-9, f64::max);
+    let has_dist = all().any(|r| r.min_distance.is_some());
+    let n_panels = if has_dist { 2 } else { 1 };
+    let (pw, ph) = (760.0, 220.0);
+    let mut svg = String::new();
+    let _ = writeln!(
+        svg,
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"900\" height=\"{:.0}\" font-family=\"sans-serif\">",
+        40.0 + n_panels as f64 * (ph + 70.0)
+    );
+    let mk = |i: usize, yr: (f64, f64), log_y: bool| Panel {
+        x0: 90.0,
+        y0: 40.0 + i as f64 * (ph + 70.0),
+        w: pw,
+        h: ph,
+        xr: (0.0, t_end),
+        yr,
+        log_y,
+    };
+    let finite = |v: f64| v.is_finite();
+    let emax = all()
+        .map(|r| r.error_norm)
+        .filter(|v| finite(*v))
+        .fold(1e-16, f64::max)
+        .min(1e300);
+    let emin = all()
+        .map(|r| r.error_norm)
+        .filter(|v| *v > 0.0 && finite(*v))
+        .fold(emax, f64::min);
+    let lo = 10f64.powf(emin.max(1e-16).log10().floor());
+    let hi = 10f64.powf(emax.log10().ceil()).max(lo * 10.0);
+    let p = mk(0, (lo, hi), true);
+    p.axes(
+        &mut svg,
+        "t [s]",
+        "‖e‖",
+        &format!("{} — tracking error, pseudo-inverse vs QP", scenario.name),
+    );
+    p.polyline(
+        &mut svg,
+        pinv.iter().map(|r| (r.t, r.error_norm.max(lo))),
+        COLORS[0],
+        1.5,
+        false,
+    );
+    p.polyline(
+        &mut svg,
+        qp.iter().map(|r| (r.t, r.error_norm.max(lo))),
+        COLORS[1],
+        1.5,
+        true,
+    );
+    p.legend(
+        &mut svg,
+        &[("pseudo-inverse", COLORS[0], false), ("QP", COLORS[1], true)],
+    );
+    if has_dist {
+        let yr = range(all().filter_map(|r| r.min_distance).chain([0.0]));
+        let p = mk(1, yr, false);
+        p.axes(&mut svg, "t [s]", "d_min [m]", "minimum robot–obstacle distance");
+        p.polyline(&mut svg, [(0.0, 0.0), (t_end, 0.0)].into_iter(), COLORS[5], 1.0, true);
+        p.polyline(
+            &mut svg,
+            pinv.iter().filter_map(|r| r.min_distance.map(|d| (r.t, d))),
+            COLORS[0],
+            1.5,
+            false,
+        );
+        p.polyline(
+            &mut svg,
+            qp.iter().filter_map(|r| r.min_distance.map(|d| (r.t, d))),
+            COLORS[1],
+            1.5,
+            true,
+        );
+        p.legend(
+            &mut svg,
+            &[
+                ("pseudo-inverse", COLORS[0], false),
+                ("QP", COLORS[1], true),
+                ("contact", COLORS[5], true),
+            ],
+        );
+    }
+    svg.push_str("</svg>\n");
+    write(path, svg)
+}

@@ -328,6 +328,8 @@ pub struct ObstacleDampersSpec {
     pub stopping: f64,
     /// ξ, 1/s (default 1).
     pub gain: Option<f64>,
+    /// Cap on the number of obstacle rows (default: one per pair).
+    pub max_rows: Option<usize>,
 }
 
 /// `[controller.solver]` (Clarabel settings).
@@ -342,6 +344,8 @@ pub struct SolverSpec {
     pub time_limit: Option<f64>,
     /// Ruiz equilibration (default false).
     pub equilibrate: Option<bool>,
+    /// Iterative refinement of the KKT solves (default false).
+    pub iterative_refinement: Option<bool>,
 }
 
 /// `[controller]`.
@@ -359,7 +363,8 @@ pub struct ControllerSpec {
     pub eps_sigma: Option<f64>,
     /// μ_max for `adaptive` (default 0.05).
     pub mu_max: Option<f64>,
-    /// Bound on ‖g‖ for `pinv` (default: none).
+    /// Bound on ‖g‖ for `pinv` (default: none); in a `qp` file, used by the
+    /// pseudo-inverse side of `tandem compare`.
     pub null_space_norm_max: Option<f64>,
     /// QP: hard or soft task.
     pub task: Option<TaskMode>,
@@ -864,12 +869,6 @@ impl Scenario {
     pub fn qp_settings(&self) -> Result<QpSettings> {
         let c = &self.controller;
         let robot = &self.robot;
-        if c.kind == ControllerKind::Qp && (c.null_space_norm_max.is_some() || c.pseudo_inverse != PinvKind::Exact) {
-            return Err(Error::param(
-                "controller",
-                "pseudo_inverse / null_space_norm_max apply only to kind = \"pinv\"",
-            ));
-        }
         let mut s = QpSettings::for_robot(robot);
         s.soft_task = c.task.unwrap_or_default() == TaskMode::Soft;
         if let Some(w) = c.slack_weight {
@@ -911,6 +910,7 @@ impl Scenario {
                 influence: o.influence,
                 stopping: o.stopping,
                 gain: o.gain.unwrap_or(1.0),
+                max_rows: o.max_rows,
             });
         }
         if let Some(sv) = &c.solver {
@@ -927,6 +927,9 @@ impl Scenario {
             }
             if let Some(e) = sv.equilibrate {
                 s.solver.equilibrate = e;
+            }
+            if let Some(r) = sv.iterative_refinement {
+                s.solver.iterative_refinement = r;
             }
         }
         Ok(s)

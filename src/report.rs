@@ -146,3 +146,122 @@ pub fn run_controller_to_dir(
     crate::plot::write_figures(scenario, &outcome.rows, out_dir)?;
     Ok(RunReport { summary, outcome })
 }
+
+/// What [`compare_to_dir`] produced.
+#[derive(Debug)]
+pub struct Comparison {
+    /// Pseudo-inverse run.
+    pub pinv: RunReport,
+    /// QP run.
+    pub qp: RunReport,
+    /// The side-by-side table (Markdown), also in `comparison.md`.
+    pub table: String,
+}
+
+/// Steps at which a run violated a limit: distance below `d_s` (or below 0
+/// without obstacle dampers) and joints outside their limits.
+fn violations(rows: &[LogRow], stopping: f64) -> (usize, usize) {
+    let dist = rows
+        .iter()
+        .filter(|r| r.min_distance.is_some_and(|d| d < stopping - 1e-3))
+        .count();
+    let joints = rows
+        .iter()
+        .filter(|r| r.min_joint_margin.is_some_and(|m| m < 0.0))
+        .count();
+    (dist, joints)
+}
+
+/// Runs the scenario with the pseudo-inverse and with the QP controller and
+/// writes `pinv/`, `qp/` (each as [`run_to_dir`]), `comparison.md`,
+/// `comparison.json` and `comparison.svg`.
+pub fn compare_to_dir(scenario: &Scenario, out_dir: &Path) -> Result<Comparison> {
+    let mut pinv = scenario.pinv_controller()?;
+    let mut qp = scenario.qp_controller()?;
+    let rp = run_controller_to_dir(scenario, &mut pinv, &out_dir.join("pinv"), false)?;
+    let rq = run_controller_to_dir(scenario, &mut qp, &out_dir.join("qp"), false)?;
+    let stopping = qp.settings().obstacles.map_or(0.0, |o| o.stopping);
+    let opt = |v: Option<f64>, digits: usize| v.map_or("–".to_string(), |x| format!("{x:.digits$}"));
+    let mut table = format!("| {} | pinv | qp |\n|---|---|---|\n", scenario.name);
+    let (vp, vq) = (
+        violations(&rp.outcome.rows, stopping),
+        violations(&rq.outcome.rows, stopping),
+    );
+    let lines: Vec<(String, String, String)> = vec![
+        (
+            "max ‖e‖ after the transient".into(),
+            opt(rp.summary.tracking_error_max_after_transient, 6),
+            opt(rq.summary.tracking_error_max_after_transient, 6),
+        ),
+        (
+            "final ‖e‖".into(),
+            format!("{:.3e}", rp.summary.tracking_error_final),
+            format!("{:.3e}", rq.summary.tracking_error_final),
+        ),
+        (
+            "min obstacle distance [m]".into(),
+            opt(rp.summary.min_obstacle_distance, 4),
+            opt(rq.summary.min_obstacle_distance, 4),
+        ),
+        (
+            format!("steps closer than d_s = {stopping} m"),
+            vp.0.to_string(),
+            vq.0.to_string(),
+        ),
+        (
+            "min joint-limit margin".into(),
+            opt(rp.summary.min_joint_limit_margin, 4),
+            opt(rq.summary.min_joint_limit_margin, 4),
+        ),
+        ("steps outside joint limits".into(), vp.1.to_string(), vq.1.to_string()),
+        (
+            "mean w".into(),
+            format!("{:.4}", rp.summary.manipulability_mean),
+            format!("{:.4}", rq.summary.manipulability_mean),
+        ),
+        (
+            "cycle time median [µs]".into(),
+            format!("{:.1}", rp.summary.cycle_time_us.median),
+            format!("{:.1}", rq.summary.cycle_time_us.median),
+        ),
+        (
+            "cycle time p99 [µs]".into(),
+            format!("{:.1}", rp.summary.cycle_time_us.p99),
+            format!("{:.1}", rq.summary.cycle_time_us.p99),
+        ),
+        (
+            "statuses".into(),
+            format!("{:?}", rp.summary.status_counts),
+            format!("{:?}", rq.summary.status_counts),
+        ),
+    ];
+    for (k, a, b) in &lines {
+        table.push_str(&format!("| {k} | {a} | {b} |\n"));
+    }
+    let md = out_dir.join("comparison.md");
+    std::fs::write(&md, &table).map_err(io_err(&md))?;
+    let json = serde_json::json!({
+        "scenario": scenario.name,
+        "pinv": rp.summary,
+        "qp": rq.summary,
+        "stopping_distance": stopping,
+        "violations": {
+            "pinv": { "distance_steps": vp.0, "joint_steps": vp.1 },
+            "qp": { "distance_steps": vq.0, "joint_steps": vq.1 },
+        },
+    });
+    let jp = out_dir.join("comparison.json");
+    let text = serde_json::to_string_pretty(&json).map_err(|e| Error::param("comparison", e.to_string()))?;
+    std::fs::write(&jp, text + "\n").map_err(io_err(&jp))?;
+    crate::plot::write_comparison(
+        scenario,
+        &rp.outcome.rows,
+        &rq.outcome.rows,
+        &out_dir.join("comparison.svg"),
+    )?;
+    Ok(Comparison {
+        pinv: rp,
+        qp: rq,
+        table,
+    })
+}

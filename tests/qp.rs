@@ -325,6 +325,7 @@ fn an_obstacle_on_the_path_with_the_hard_task_falls_back() {
         influence: 0.3,
         stopping: 0.1,
         gain: 1.0,
+        max_rows: None,
     });
     let mut qp = QpController::new(&robot, task, reference, vec![], vec![ball], settings).unwrap();
     let mut q = vec![0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_4, std::f64::consts::FRAC_PI_2];
@@ -404,6 +405,7 @@ fn bad_qp_settings_are_rejected() {
         influence: 0.3,
         stopping: 0.1,
         gain: 1.0,
+        max_rows: None,
     });
     cases.push(("dampers without obstacles", s));
     for (what, s) in cases {
@@ -469,7 +471,7 @@ proptest! {
             tandem::math::transform_from_xyz_rpy([x_obs, y_obs, 0.0], [0.0; 3]));
         let mut settings = QpSettings::for_robot(&robot);
         settings.soft_task = true;
-        settings.obstacles = Some(ObstacleDamper { influence: 0.3, stopping: 0.1, gain: 1.0 });
+        settings.obstacles = Some(ObstacleDamper { influence: 0.3, stopping: 0.1, gain: 1.0, max_rows: None });
         let mut jl = QpSettings::joint_damper(&robot, 0.3, 0.05, 1.0);
         jl.min[1] = 0.3;
         jl.max[1] = 2.8;
@@ -497,4 +499,103 @@ proptest! {
         prop_assert!(dmin >= 0.1 - 1e-3, "closer than d_s: {dmin}");
         prop_assert!(binding > 0, "no damper row was binding: the case proves nothing");
     }
+}
+
+#[test]
+fn s1_qp_keeps_clear_of_the_table_where_the_pseudo_inverse_does_not() {
+    let run_min = |file: &str| {
+        let s = scenario(file);
+        let mut c = s.controller().unwrap();
+        let mut m = s.monitor().unwrap();
+        let out = simulate(c.as_mut(), &mut m, &s.q0, &s.simulation, &mut |_| {}).unwrap();
+        assert!(out.error.is_none());
+        let d = out
+            .rows
+            .iter()
+            .filter_map(|r| r.min_distance)
+            .fold(f64::INFINITY, f64::min);
+        let joints = out
+            .rows
+            .iter()
+            .filter_map(|r| r.min_joint_margin)
+            .fold(f64::INFINITY, f64::min);
+        let slip = out.rows.iter().map(|r| r.nonholonomic_residual).fold(0.0, f64::max);
+        (d, joints, slip)
+    };
+    let (d_pinv, _, _) = run_min("s1_whiteboard_pinv.toml");
+    let (d_qp, joints_qp, slip_qp) = run_min("s1_whiteboard_qp.toml");
+    assert!(
+        d_pinv < 0.0,
+        "the pseudo-inverse variant should hit the table: d_min = {d_pinv}"
+    );
+    assert!(d_qp >= 0.03 - 1e-3, "QP d_min = {d_qp} below d_s");
+    assert!(joints_qp > 0.0 && slip_qp < 1e-9);
+}
+
+#[test]
+fn capped_obstacle_rows_take_the_closest_pairs() {
+    let robot = robot_file("frankie.toml");
+    let mut b = tandem::benchmark::cycle_bench(&robot, 10, 16, 5).unwrap();
+    // 18 box rows and 8 obstacle rows, whatever the number of pairs.
+    assert_eq!(b.qp.n_inequalities(), 18 + 8);
+    assert!(b.qp.world().unwrap().reports().len() > 8);
+    for q in b.states.clone() {
+        b.qp.control(&q, 0.0).unwrap();
+        let (g, h) = b.qp.inequalities();
+        let reports = b.qp.world().unwrap().reports();
+        let mut d: Vec<f64> = reports.iter().map(|r| r.distance).collect();
+        d.sort_by(f64::total_cmp);
+        // The rows that are active (h ≠ 1, the inactive value) correspond to
+        // the pairs within d_i = 0.3 m, up to 8 of them. (An active row may
+        // have zero coefficients: two bodies rigid with each other.)
+        let active = (18..26).filter(|&r| h[r] != 1.0).count();
+        assert!(
+            (18..26)
+                .filter(|&r| h[r] == 1.0)
+                .all(|r| g.row(r).iter().all(|v| *v == 0.0))
+        );
+        let within = d.iter().filter(|x| **x < 0.3).count().min(8);
+        assert_eq!(active, within, "h = {h:?}");
+    }
+}
+
+#[test]
+fn compare_and_bench_commands() {
+    let dir = std::env::temp_dir().join(format!("tandem-compare-{}", std::process::id()));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_tandem"))
+        .args([
+            "compare",
+            problems_dir().join("../qp_q2_obstacle.toml").to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let table = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
+    assert!(
+        table.contains("| min obstacle distance [m] |") && table.contains("cycle time median"),
+        "{table}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("comparison.json")).unwrap()).unwrap();
+    assert_eq!(json["qp"]["controller"], "qp");
+    assert_eq!(json["pinv"]["controller"], "pinv");
+    assert!(json["qp"]["min_obstacle_distance"].as_f64().unwrap() >= 0.099);
+    for f in ["pinv/trajectory.csv", "qp/summary.json", "comparison.svg"] {
+        assert!(dir.join(f).exists(), "{f}");
+    }
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_tandem"))
+        .args(["bench", "pmm2r", "--obstacles", "3", "--cycles", "50"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in ["pinv_cycle_us", "qp_cycle_us"] {
+        for s in ["median", "p99", "max"] {
+            assert!(v[key][s].as_f64().unwrap() > 0.0, "{key}.{s}");
+        }
+    }
+    assert!(v["ratio_median"].as_f64().unwrap() > 0.0 && v["qp_iterations_median"].as_f64().unwrap() >= 1.0);
+    assert!(v["allocations_per_cycle"]["pinv"].is_number() && v["allocations_per_cycle"]["qp"].is_number());
 }

@@ -56,6 +56,9 @@ pub struct SolverSettings {
     /// Ruiz equilibration. Off by default: with data updates Clarabel keeps
     /// the scaling computed at setup, which would be stale every cycle.
     pub equilibrate: bool,
+    /// Iterative refinement of the KKT solves (Clarabel default: on). Off
+    /// roughly halves the solve time; the equivalence tests hold either way.
+    pub iterative_refinement: bool,
 }
 
 impl Default for SolverSettings {
@@ -67,6 +70,7 @@ impl Default for SolverSettings {
             max_iter: 100,
             time_limit: f64::INFINITY,
             equilibrate: false,
+            iterative_refinement: false,
         }
     }
 }
@@ -119,6 +123,11 @@ pub struct ObstacleDamper {
     pub stopping: f64,
     /// Gain ξ, 1/s.
     pub gain: f64,
+    /// Number of obstacle rows. `None`: one row per pair. `Some(k)`: k rows,
+    /// filled each cycle with the k pairs of smallest distance (a pair is
+    /// only left out while k closer pairs exist). Fewer rows make the KKT
+    /// system smaller: Clarabel's solve time grows with the row count.
+    pub max_rows: Option<usize>,
 }
 
 /// Acceleration limits relative to the previous command:
@@ -281,19 +290,19 @@ impl QpSettings {
 /// What one inequality row constrains.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Row {
-    /// `+u_i ≤ hi` (upper) or `−u_i ≤ −lo`.
-    Box { i: usize, upper: bool },
+    /// `+u_i ≤ hi` (upper) or `−u_i ≤ −lo`, tightened by the damper of
+    /// configuration coordinate `k` (an arm joint, or a steering angle when
+    /// the flag is set) when it is active.
+    Box {
+        i: usize,
+        upper: bool,
+        damper: Option<(usize, bool)>,
+    },
     /// `±W_w η_p ≤ Φ`.
     Wheel { w: usize, upper: bool },
-    /// Damper on u index `i` (arm joint or steering angle `k` of `q`).
-    Damper {
-        i: usize,
-        k: usize,
-        upper: bool,
-        steering: bool,
-    },
-    /// Obstacle pair.
-    Obstacle { pair: usize },
+    /// Obstacle row `slot`: pair `slot` (one row per pair) or the slot-th
+    /// closest pair.
+    Obstacle { slot: usize },
 }
 
 /// One Clarabel problem with its fixed pattern.
@@ -358,6 +367,10 @@ pub struct QpController {
     u_prev: Vec<f64>,
     wheel_rates: Vec<f64>,
     wheel_unit: Vec<f64>,
+    /// Per row: the damper (not the plain bound) sets h.
+    damper_tight: Vec<bool>,
+    /// Pair indices, sorted by distance each cycle when rows are capped.
+    pair_order: Vec<usize>,
     iterations: u32,
     max_violation: f64,
     active_dampers: usize,
@@ -400,19 +413,36 @@ impl QpController {
             ));
         }
         let (m, n_eta, n_u) = (task.dim(), robot.n_eta(), robot.n_u());
-        let (dm, na, ds) = (
-            robot.platform().mobility(),
-            robot.arm().dof(),
-            robot.platform().steerability(),
-        );
-        // Row layout (fixed).
+        let dm = robot.platform().mobility();
+        // Row layout (fixed). A joint (or steering) damper shares the box row
+        // of its velocity: `±u_i ≤ min(box bound, damper bound)`.
         let mut rows = Vec::new();
+        let ao = robot.arm_offset();
+        let so = robot.steering_offset();
+        let l = robot.platform().limits();
         for i in 0..n_u {
-            if settings.velocity.upper[i].is_finite() {
-                rows.push(Row::Box { i, upper: true });
-            }
-            if settings.velocity.lower[i].is_finite() {
-                rows.push(Row::Box { i, upper: false });
+            for upper in [true, false] {
+                let bound = if upper {
+                    settings.velocity.upper[i]
+                } else {
+                    settings.velocity.lower[i]
+                };
+                let damper = settings.joint_limits.as_ref().and_then(|j| {
+                    if i >= dm && i < n_eta {
+                        let a = i - dm;
+                        let lim = if upper { j.max[a] } else { j.min[a] };
+                        lim.is_finite().then_some((ao + a, false))
+                    } else if i >= n_eta {
+                        let s = i - n_eta;
+                        let lim = if upper { l.steering_max[s] } else { l.steering_min[s] };
+                        lim.is_finite().then_some((so + s, true))
+                    } else {
+                        None
+                    }
+                });
+                if bound.is_finite() || damper.is_some() {
+                    rows.push(Row::Box { i, upper, damper });
+                }
             }
         }
         if settings.wheel_speed.is_some() {
@@ -421,50 +451,10 @@ impl QpController {
                 rows.push(Row::Wheel { w, upper: false });
             }
         }
-        if let Some(j) = &settings.joint_limits {
-            let ao = robot.arm_offset();
-            for a in 0..na {
-                if j.min[a].is_finite() {
-                    rows.push(Row::Damper {
-                        i: dm + a,
-                        k: ao + a,
-                        upper: false,
-                        steering: false,
-                    });
-                }
-                if j.max[a].is_finite() {
-                    rows.push(Row::Damper {
-                        i: dm + a,
-                        k: ao + a,
-                        upper: true,
-                        steering: false,
-                    });
-                }
-            }
-            let l = robot.platform().limits();
-            let so = robot.steering_offset();
-            for s in 0..ds {
-                if l.steering_min[s].is_finite() {
-                    rows.push(Row::Damper {
-                        i: n_eta + s,
-                        k: so + s,
-                        upper: false,
-                        steering: true,
-                    });
-                }
-                if l.steering_max[s].is_finite() {
-                    rows.push(Row::Damper {
-                        i: n_eta + s,
-                        k: so + s,
-                        upper: true,
-                        steering: true,
-                    });
-                }
-            }
-        }
-        if settings.obstacles.is_some() {
-            let n_pairs = world.as_ref().map_or(0, |w| w.reports().len());
-            rows.extend((0..n_pairs).map(|pair| Row::Obstacle { pair }));
+        let n_pairs = world.as_ref().map_or(0, |w| w.reports().len());
+        if let Some(o) = &settings.obstacles {
+            let n = o.max_rows.map_or(n_pairs, |k| k.min(n_pairs));
+            rows.extend((0..n).map(|slot| Row::Obstacle { slot }));
         }
         let n_in = rows.len();
         let build = |soft: bool| -> Result<Problem> {
@@ -483,7 +473,6 @@ impl QpController {
                             match rows[r - m] {
                                 Row::Box { i, .. } => i == c,
                                 Row::Wheel { .. } => c < dm,
-                                Row::Damper { i, .. } => i == c,
                                 Row::Obstacle { .. } => c < n_eta,
                             }
                         }
@@ -520,6 +509,7 @@ impl QpController {
                 .tol_feas(s.tol_feas)
                 .max_iter(s.max_iter)
                 .time_limit(s.time_limit)
+                .iterative_refinement_enable(s.iterative_refinement)
                 .build()
                 .map_err(|e| Error::param("controller.solver", e.to_string()))?;
             let solver = DefaultSolver::new(&p, &q, &a, &b, &cones, cl)
@@ -552,6 +542,8 @@ impl QpController {
             u_prev: vec![0.0; n_u],
             wheel_rates: vec![0.0; n_wheels],
             wheel_unit: vec![0.0; dm],
+            pair_order: (0..n_pairs).collect(),
+            damper_tight: vec![false; n_in],
             iterations: 0,
             max_violation: 0.0,
             active_dampers: 0,
@@ -626,12 +618,13 @@ impl QpController {
         self.max_violation
     }
 
-    /// Damper rows (joint, steering, obstacle) active at the last cycle.
+    /// Dampers (joint, steering, obstacle) active at the last cycle.
     pub fn active_dampers(&self) -> usize {
         self.active_dampers
     }
 
-    /// Active damper rows holding with equality (to 1e−6) at the last cycle.
+    /// Rows set by an active damper (tighter than the plain bound) that hold
+    /// with equality (to 1e−6) at the last cycle.
     pub fn binding_dampers(&self) -> usize {
         self.binding_dampers
     }
@@ -685,10 +678,19 @@ impl QpController {
         self.active_dampers = 0;
         let so = robot.steering_offset();
         let ds = robot.platform().steerability();
+        if let (Some(o), Some(w)) = (&self.settings.obstacles, self.world.as_ref())
+            && let Some(k) = o.max_rows
+            && k > 0
+            && k < self.pair_order.len()
+        {
+            let reports = w.reports();
+            self.pair_order
+                .select_nth_unstable_by(k - 1, |a, b| reports[*a].distance.total_cmp(&reports[*b].distance));
+        }
         for (r, row) in self.rows.iter().enumerate() {
             let g = &mut self.g[r * n_u..(r + 1) * n_u];
             match *row {
-                Row::Box { i, upper } => {
+                Row::Box { i, upper, damper } => {
                     let (mut lo, mut hi) = (self.settings.velocity.lower[i], self.settings.velocity.upper[i]);
                     if let Some(a) = &self.settings.acceleration {
                         let step = a.max[i] * a.period;
@@ -698,12 +700,31 @@ impl QpController {
                             hi = hi.min(phi);
                         }
                     }
-                    if upper {
-                        g[i] = 1.0;
-                        self.h[r] = hi;
+                    let mut bound = if upper { hi } else { -lo };
+                    self.damper_tight[r] = false;
+                    if let (Some((k, steering)), Some(j)) = (damper, self.settings.joint_limits.as_ref()) {
+                        let (qlo, qhi) = if steering {
+                            let l = robot.platform().limits();
+                            (l.steering_min[k - so], l.steering_max[k - so])
+                        } else {
+                            let a = k - robot.arm_offset();
+                            (j.min[a], j.max[a])
+                        };
+                        let dist = if upper { qhi - q[k] } else { q[k] - qlo };
+                        if dist < j.influence {
+                            let hd = j.gain * (dist - j.stopping) / (j.influence - j.stopping);
+                            self.active_dampers += 1;
+                            if hd < bound {
+                                bound = hd;
+                                self.damper_tight[r] = true;
+                            }
+                        }
+                    }
+                    if bound.is_finite() {
+                        g[i] = if upper { 1.0 } else { -1.0 };
+                        self.h[r] = bound;
                     } else {
-                        g[i] = -1.0;
-                        self.h[r] = -lo;
+                        self.h[r] = 1.0;
                     }
                 }
                 Row::Wheel { w, upper } => {
@@ -722,31 +743,15 @@ impl QpController {
                     }
                     self.h[r] = self.settings.wheel_speed.map_or(1.0, |l| l.max);
                 }
-                Row::Damper { i, k, upper, steering } => {
-                    let j = self
-                        .settings
-                        .joint_limits
-                        .as_ref()
-                        .expect("damper rows exist only with joint limits");
-                    let (lo, hi) = if steering {
-                        let l = robot.platform().limits();
-                        (l.steering_min[k - so], l.steering_max[k - so])
-                    } else {
-                        let a = k - robot.arm_offset();
-                        (j.min[a], j.max[a])
-                    };
-                    let dist = if upper { hi - q[k] } else { q[k] - lo };
-                    if dist < j.influence {
-                        g[i] = if upper { 1.0 } else { -1.0 };
-                        self.h[r] = j.gain * (dist - j.stopping) / (j.influence - j.stopping);
-                        self.active_dampers += 1;
-                    } else {
-                        self.h[r] = 1.0;
-                    }
-                }
-                Row::Obstacle { pair } => {
+                Row::Obstacle { slot } => {
                     let o = self.settings.obstacles.expect("obstacle rows exist only with dampers");
+                    let pair = if o.max_rows.is_some() {
+                        self.pair_order[slot]
+                    } else {
+                        slot
+                    };
                     let rep = &self.world.as_ref().expect("obstacle rows need a world").reports()[pair];
+                    self.damper_tight[r] = rep.distance < o.influence;
                     if rep.distance < o.influence {
                         for (gc, rc) in g.iter_mut().zip(&rep.row).take(n_eta) {
                             *gc = -rc;
@@ -814,7 +819,7 @@ impl QpController {
             let lhs: f64 = g.iter().zip(&self.cmd.u).map(|(a, b)| a * b).sum();
             let viol = lhs - self.h[r];
             worst = worst.max(viol);
-            let damper = matches!(row, Row::Damper { .. } | Row::Obstacle { .. });
+            let damper = matches!(row, Row::Box { .. } | Row::Obstacle { .. }) && self.damper_tight[r];
             if damper && g.iter().any(|v| *v != 0.0) && viol.abs() <= ROW_TOLERANCE {
                 self.binding_dampers += 1;
             }
