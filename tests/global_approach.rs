@@ -200,7 +200,7 @@ fn projector_properties_and_internal_motion() {
             let t = rng.uniform(0.0, 5.0);
             let eta = c.control(&q, t).unwrap().eta().to_vec();
             let (pinv, n) = c.projector(0.0);
-            let j = c.task_jacobian().clone();
+            let j = c.tracking().task_jacobian().clone();
             let m = j.nrows();
             assert!(
                 (&j * &pinv - nalgebra::DMatrix::identity(m, m)).abs().max() < 1e-9,
@@ -212,8 +212,8 @@ fn projector_properties_and_internal_motion() {
                 "N² = N = Nᵀ"
             );
             // η = J̄⁺b + N g, and g and N g give the same η.
-            let b = DVector::from_column_slice(c.velocity_reference());
-            let g = -DVector::from_column_slice(c.criterion_gradient());
+            let b = DVector::from_column_slice(c.tracking().velocity_reference());
+            let g = -DVector::from_column_slice(c.tracking().criterion_gradient());
             let with_g = &pinv * &b + &n * &g;
             let with_ng = &pinv * &b + &n * (&n * &g);
             let eta = DVector::from_vec(eta);

@@ -133,9 +133,9 @@ fn t2_weighted_hard_qp_is_the_weighted_pseudo_inverse() {
         for _ in 0..20 {
             let q = random_q(&robot, &mut rng);
             let eta = DVector::from_column_slice(qp.control(&q, 1.0).unwrap().eta());
-            let j = qp.task_jacobian().clone();
-            let b = DVector::from_column_slice(qp.velocity_reference());
-            let c = DVector::from_column_slice(qp.criterion_gradient());
+            let j = qp.tracking().task_jacobian().clone();
+            let b = DVector::from_column_slice(qp.tracking().velocity_reference());
+            let c = DVector::from_column_slice(qp.tracking().criterion_gradient());
             let n = j.ncols();
             let qinv = DMatrix::from_diagonal(&DVector::from_iterator(
                 n,
@@ -165,9 +165,9 @@ fn t3_soft_qp_is_damped_least_squares_on_the_residual() {
             for _ in 0..10 {
                 let q = random_q(&robot, &mut rng);
                 let eta = DVector::from_column_slice(qp.control(&q, 2.0).unwrap().eta());
-                let j = qp.task_jacobian().clone();
-                let b = DVector::from_column_slice(qp.velocity_reference());
-                let g = -DVector::from_column_slice(qp.criterion_gradient());
+                let j = qp.tracking().task_jacobian().clone();
+                let b = DVector::from_column_slice(qp.tracking().velocity_reference());
+                let g = -DVector::from_column_slice(qp.tracking().criterion_gradient());
                 let m = j.nrows();
                 let inner = (&j * j.transpose() + DMatrix::identity(m, m) / lambda)
                     .try_inverse()
@@ -346,7 +346,7 @@ fn an_obstacle_on_the_path_with_the_hard_task_falls_back() {
         q.copy_from_slice(&next);
     }
     assert!(fell_back > 0, "the hard task must become infeasible at the obstacle");
-    let d = qp.world().unwrap().min_distance().unwrap();
+    let d = qp.tracking().world().unwrap().min_distance().unwrap();
     assert!(d > 0.0, "the soft fallback still keeps clear: d = {d}");
 }
 
@@ -493,7 +493,7 @@ proptest! {
             binding += usize::from(qp.binding_dampers() > 0);
             robot.integrate(&q, &cmd.u, 0.01, &mut next).unwrap();
             q.copy_from_slice(&next);
-            dmin = dmin.min(qp.world().unwrap().min_distance().unwrap());
+            dmin = dmin.min(qp.tracking().world().unwrap().min_distance().unwrap());
             prop_assert!(q[4] >= 0.3 - 1e-9 && q[4] <= 2.8 + 1e-9, "q2 = {} left its limits", q[4]);
         }
         prop_assert!(dmin >= 0.1 - 1e-3, "closer than d_s: {dmin}");
@@ -538,11 +538,11 @@ fn capped_obstacle_rows_take_the_closest_pairs() {
     let mut b = tandem::benchmark::cycle_bench(&robot, 10, 16, 5).unwrap();
     // 18 box rows and 8 obstacle rows, whatever the number of pairs.
     assert_eq!(b.qp.n_inequalities(), 18 + 8);
-    assert!(b.qp.world().unwrap().reports().len() > 8);
+    assert!(b.qp.tracking().world().unwrap().reports().len() > 8);
     for q in b.states.clone() {
         b.qp.control(&q, 0.0).unwrap();
         let (g, h) = b.qp.inequalities();
-        let reports = b.qp.world().unwrap().reports();
+        let reports = b.qp.tracking().world().unwrap().reports();
         let mut d: Vec<f64> = reports.iter().map(|r| r.distance).collect();
         d.sort_by(f64::total_cmp);
         // The rows that are active (h ≠ 1, the inactive value) correspond to

@@ -7,12 +7,14 @@
 
 mod pinv;
 mod qp;
+mod tracking;
 
 pub use pinv::{PinvController, PinvSettings, PseudoInverse};
 pub use qp::{
     AccelerationLimit, JointLimitDamper, ObstacleDamper, QpController, QpSettings, SolverSettings, VelocityBounds,
     WheelSpeedLimits,
 };
+pub use tracking::Tracking;
 
 use crate::error::Result;
 

@@ -14,11 +14,11 @@
 
 use nalgebra::{DMatrix, Matrix6, SymmetricEigen};
 
-use super::{Command, ControlStatus, Controller, Diagnostics};
-use crate::collision::{CollisionWorld, Obstacle};
-use crate::criteria::{Criteria, Criterion};
+use super::tracking::Tracking;
+use super::{Command, ControlStatus, Controller};
+use crate::collision::Obstacle;
+use crate::criteria::Criterion;
 use crate::error::{Error, Result};
-use crate::kinematics::Kinematics;
 use crate::model::MobileManipulator;
 use crate::task::Task;
 use crate::trajectory::Reference;
@@ -71,20 +71,18 @@ impl Default for PinvSettings {
 /// The closed-form global law of SPEC §6 as a [`Controller`].
 #[derive(Debug, Clone)]
 pub struct PinvController {
-    kin: Kinematics,
-    task: Task,
-    reference: Reference,
-    criteria: Criteria,
-    world: Option<CollisionWorld>,
+    tr: Tracking,
     settings: PinvSettings,
     cmd: Command,
-    e: Vec<f64>,
-    b: Vec<f64>,
-    grad: Vec<f64>,
-    jt: DMatrix<f64>,
 }
 
 impl PinvController {
+    /// The tracking quantities of the last cycle (kinematics, distances,
+    /// e, b, J̄, ∇_η P).
+    pub fn tracking(&self) -> &Tracking {
+        &self.tr
+    }
+
     /// Builds the controller. Obstacles (possibly none) are used by an
     /// obstacle criterion and for the distance diagnostics.
     pub fn new(
@@ -95,7 +93,6 @@ impl PinvController {
         obstacles: Vec<Obstacle>,
         settings: PinvSettings,
     ) -> Result<Self> {
-        reference.validate()?;
         if settings.null_space_norm_max.is_nan() || settings.null_space_norm_max <= 0.0 {
             return Err(Error::param(
                 "controller.null_space_norm_max",
@@ -114,90 +111,20 @@ impl PinvController {
                 ));
             }
         }
-        if task.dim() > robot.n_eta() {
-            return Err(Error::param(
-                "task",
-                format!(
-                    "task dimension {} exceeds the degree of mobility Δm = {}",
-                    task.dim(),
-                    robot.n_eta()
-                ),
-            ));
-        }
-        let kin = Kinematics::new(robot);
-        let criteria = Criteria::new(criteria, &kin)?;
-        let world = if obstacles.is_empty() && robot.collision().self_pairs.is_empty() {
-            None
-        } else {
-            Some(CollisionWorld::new(robot, obstacles)?)
-        };
-        if criteria.needs_distances() && world.is_none() {
-            return Err(Error::param("criteria", "an obstacle criterion needs obstacles"));
-        }
-        let m = task.dim();
         Ok(PinvController {
+            tr: Tracking::new(robot, task, reference, criteria, obstacles, false)?,
             cmd: Command::zeros(robot, 0),
-            e: vec![0.0; m],
-            b: vec![0.0; m],
-            grad: vec![0.0; robot.n_eta()],
-            jt: DMatrix::zeros(m, robot.n_eta()),
-            kin,
-            task,
-            reference,
-            criteria,
-            world,
             settings,
         })
     }
 
-    /// The kinematics at the last cycle.
-    pub fn kinematics(&self) -> &Kinematics {
-        &self.kin
-    }
-
-    /// The collision world (when obstacles or self-collision pairs exist).
-    pub fn world(&self) -> Option<&CollisionWorld> {
-        self.world.as_ref()
-    }
-
-    /// The task.
-    pub fn task(&self) -> &Task {
-        &self.task
-    }
-
-    /// The reference trajectory.
-    pub fn reference(&self) -> &Reference {
-        &self.reference
-    }
-
-    /// The task error e at the last cycle.
-    pub fn task_error(&self) -> &[f64] {
-        &self.e
-    }
-
-    /// The velocity reference b = ξ̇* + We at the last cycle.
-    pub fn velocity_reference(&self) -> &[f64] {
-        &self.b
-    }
-
-    /// The task Jacobian J̄ (m × Δm) at the last cycle.
-    pub fn task_jacobian(&self) -> &DMatrix<f64> {
-        &self.jt
-    }
-
-    /// `∇_η P` at the last cycle (after the bound of
-    /// [`PinvSettings::null_space_norm_max`]).
-    pub fn criterion_gradient(&self) -> &[f64] {
-        &self.grad
-    }
-
     /// `M = J̄J̄ᵀ + μ²I` padded with the identity to 6 × 6.
     fn gram(&self, mu2: f64) -> Matrix6<f64> {
-        let m = self.jt.nrows();
+        let m = self.tr.jt.nrows();
         let mut g = Matrix6::identity();
         for a in 0..m {
             for c in 0..=a {
-                let s = self.jt.row(a).dot(&self.jt.row(c));
+                let s = self.tr.jt.row(a).dot(&self.tr.jt.row(c));
                 g[(a, c)] = s;
                 g[(c, a)] = s;
             }
@@ -209,7 +136,7 @@ impl PinvController {
     /// σ_min(J̄), or 0 when it cannot be computed (non-finite entries, no
     /// convergence within 200 sweeps).
     fn smallest_singular_value(&self) -> f64 {
-        let m = self.jt.nrows();
+        let m = self.tr.jt.nrows();
         let mut g = self.gram(0.0);
         if g.iter().any(|v| !v.is_finite()) {
             return 0.0;
@@ -239,20 +166,11 @@ impl PinvController {
     }
 
     fn cycle(&mut self, q: &[f64], t: f64) -> Result<()> {
-        self.kin.update(q)?;
-        if let Some(w) = self.world.as_mut() {
-            w.update(&self.kin, t)?;
-        }
-        let r = self.reference.sample(t);
-        self.task.evaluate(&self.kin, &r, &mut self.e, &mut self.b);
-        self.kin.task_jacobian_into(self.task.rows(), &mut self.jt)?;
-        let p = self
-            .criteria
-            .evaluate(&mut self.kin, self.world.as_ref(), &mut self.grad)?;
-        let gnorm = self.grad.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let p = self.tr.evaluate(q, t)?;
+        let gnorm = self.tr.grad.iter().map(|v| v * v).sum::<f64>().sqrt();
         if gnorm > self.settings.null_space_norm_max {
             let s = self.settings.null_space_norm_max / gnorm;
-            self.grad.iter_mut().for_each(|v| *v *= s);
+            self.tr.grad.iter_mut().for_each(|v| *v *= s);
         }
 
         // Damping and factorisation.
@@ -269,8 +187,8 @@ impl PinvController {
                 }
             }
         };
-        let scale = (0..self.jt.nrows())
-            .map(|i| self.jt.row(i).norm_squared())
+        let scale = (0..self.tr.jt.nrows())
+            .map(|i| self.tr.jt.row(i).norm_squared())
             .fold(1e-300, f64::max);
         let chol = match self.gram(mu2).cholesky() {
             Some(c) if mu2 > 0.0 || self.smallest_singular_value().powi(2) > 1e-12 * scale => c,
@@ -284,19 +202,19 @@ impl PinvController {
         };
 
         // η = J̄ᵀ M⁻¹ b + g − J̄ᵀ M⁻¹ J̄ g, with g = −∇_η P.
-        let m = self.jt.nrows();
-        let n = self.jt.ncols();
+        let m = self.tr.jt.nrows();
+        let n = self.tr.jt.ncols();
         let mut y = [0.0f64; 6];
         for (i, yi) in y.iter_mut().enumerate().take(m) {
-            let jg: f64 = (0..n).map(|c| -self.jt[(i, c)] * self.grad[c]).sum();
-            *yi = self.b[i] - jg;
+            let jg: f64 = (0..n).map(|c| -self.tr.jt[(i, c)] * self.tr.grad[c]).sum();
+            *yi = self.tr.b[i] - jg;
         }
         Self::solve(&chol, &mut y[..m]);
         let eta = &mut self.cmd.u[..n];
         for (c, out) in eta.iter_mut().enumerate() {
-            let mut s = -self.grad[c];
+            let mut s = -self.tr.grad[c];
             for (i, yi) in y.iter().enumerate().take(m) {
-                s += self.jt[(i, c)] * yi;
+                s += self.tr.jt[(i, c)] * yi;
             }
             *out = s;
         }
@@ -305,28 +223,21 @@ impl PinvController {
             self.cmd.u.iter_mut().for_each(|v| *v = 0.0);
             status = ControlStatus::SafeStop;
         }
-        let rows = self.task.rows();
         self.cmd.status = status;
-        self.cmd.diagnostics = Diagnostics {
-            error_norm: self.e.iter().map(|v| v * v).sum::<f64>().sqrt(),
-            manipulability: self.kin.manipulability(rows),
-            arm_manipulability: self.kin.arm_manipulability(rows),
-            min_distance: self.world.as_ref().and_then(|w| w.min_distance()),
-            criterion: p,
-        };
+        self.cmd.diagnostics = self.tr.diagnostics(p);
         Ok(())
     }
 
     /// `(J̄⁺, N = I − J̄⁺J̄)` at the last cycle with the given damping μ²
     /// (allocates; for analysis and tests).
     pub fn projector(&self, mu2: f64) -> (DMatrix<f64>, DMatrix<f64>) {
-        let m = self.jt.nrows();
-        let n = self.jt.ncols();
+        let m = self.tr.jt.nrows();
+        let n = self.tr.jt.ncols();
         let g = self.gram(mu2).fixed_view::<6, 6>(0, 0).into_owned();
         let gm = DMatrix::from_fn(m, m, |i, j| g[(i, j)]);
         let inv = gm.try_inverse().unwrap_or_else(|| DMatrix::zeros(m, m));
-        let pinv = self.jt.transpose() * inv;
-        let nproj = DMatrix::identity(n, n) - &pinv * &self.jt;
+        let pinv = self.tr.jt.transpose() * inv;
+        let nproj = DMatrix::identity(n, n) - &pinv * &self.tr.jt;
         (pinv, nproj)
     }
 }
@@ -337,17 +248,10 @@ impl Controller for PinvController {
     }
 
     fn robot(&self) -> &MobileManipulator {
-        self.kin.robot()
+        self.tr.kin.robot()
     }
 
     fn control(&mut self, q: &[f64], t: f64) -> Result<&Command> {
-        if !t.is_finite() {
-            return Err(Error::NonFinite {
-                what: "time t".into(),
-                index: 0,
-                value: t,
-            });
-        }
         self.cycle(q, t)?;
         Ok(&self.cmd)
     }

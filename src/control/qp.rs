@@ -28,11 +28,11 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use nalgebra::DMatrix;
 
-use super::{Command, ControlStatus, Controller, Diagnostics, Fallback};
-use crate::collision::{CollisionWorld, Obstacle};
-use crate::criteria::{Criteria, Criterion};
+use super::tracking::Tracking;
+use super::{Command, ControlStatus, Controller, Fallback};
+use crate::collision::Obstacle;
+use crate::criteria::Criterion;
 use crate::error::{Error, Result};
-use crate::kinematics::Kinematics;
 use crate::model::MobileManipulator;
 use crate::task::Task;
 use crate::trajectory::Reference;
@@ -345,17 +345,9 @@ fn status_name(s: SolverStatus) -> &'static str {
 /// The QP controller of SPEC §7 as a [`Controller`].
 #[derive(Debug)]
 pub struct QpController {
-    kin: Kinematics,
-    task: Task,
-    reference: Reference,
-    criteria: Criteria,
-    world: Option<CollisionWorld>,
+    tr: Tracking,
     settings: QpSettings,
     cmd: Command,
-    e: Vec<f64>,
-    b: Vec<f64>,
-    grad: Vec<f64>,
-    jt: DMatrix<f64>,
     rows: Vec<Row>,
     /// G (n_in × ΔM, row-major) and h of the last cycle.
     g: Vec<f64>,
@@ -387,32 +379,17 @@ impl QpController {
         obstacles: Vec<Obstacle>,
         settings: QpSettings,
     ) -> Result<Self> {
-        reference.validate()?;
         settings.validate(robot)?;
-        if task.dim() > robot.n_eta() {
-            return Err(Error::param(
-                "task",
-                format!(
-                    "task dimension {} exceeds the degree of mobility Δm = {}",
-                    task.dim(),
-                    robot.n_eta()
-                ),
-            ));
-        }
-        let kin = Kinematics::new(robot);
-        let criteria = Criteria::new(criteria, &kin)?;
-        let world = if obstacles.is_empty() && robot.collision().self_pairs.is_empty() {
-            None
-        } else {
-            Some(CollisionWorld::new(robot, obstacles)?)
-        };
-        if (criteria.needs_distances() || settings.obstacles.is_some()) && world.is_none() {
-            return Err(Error::param(
-                "controller",
-                "obstacle criteria or dampers need obstacles",
-            ));
-        }
-        let (m, n_eta, n_u) = (task.dim(), robot.n_eta(), robot.n_u());
+        let tr = Tracking::new(
+            robot,
+            task,
+            reference,
+            criteria,
+            obstacles,
+            settings.obstacles.is_some(),
+        )?;
+        let world = tr.world.as_ref();
+        let (m, n_eta, n_u) = (tr.task.dim(), robot.n_eta(), robot.n_u());
         let dm = robot.platform().mobility();
         // Row layout (fixed). A joint (or steering) damper shares the box row
         // of its velocity: `±u_i ≤ min(box bound, damper bound)`.
@@ -529,10 +506,6 @@ impl QpController {
         let n_wheels = robot.platform().wheels().len();
         Ok(QpController {
             cmd: Command::zeros(robot, 0),
-            e: vec![0.0; m],
-            b: vec![0.0; m],
-            grad: vec![0.0; n_eta],
-            jt: DMatrix::zeros(m, n_eta),
             g: vec![0.0; n_in * n_u],
             h: vec![0.0; n_in],
             a_dense: vec![0.0; (m + n_in) * (n_u + m)],
@@ -548,23 +521,15 @@ impl QpController {
             max_violation: 0.0,
             active_dampers: 0,
             binding_dampers: 0,
-            kin,
-            task,
-            reference,
-            criteria,
-            world,
+            tr,
             settings,
         })
     }
 
-    /// The kinematics at the last cycle.
-    pub fn kinematics(&self) -> &Kinematics {
-        &self.kin
-    }
-
-    /// The collision world, if any.
-    pub fn world(&self) -> Option<&CollisionWorld> {
-        self.world.as_ref()
+    /// The tracking quantities of the last cycle (kinematics, distances,
+    /// e, b, J̄, ∇_η P).
+    pub fn tracking(&self) -> &Tracking {
+        &self.tr
     }
 
     /// The command of the last cycle.
@@ -575,26 +540,6 @@ impl QpController {
     /// The settings.
     pub fn settings(&self) -> &QpSettings {
         &self.settings
-    }
-
-    /// Task error e at the last cycle.
-    pub fn task_error(&self) -> &[f64] {
-        &self.e
-    }
-
-    /// b = ξ̇* + We at the last cycle.
-    pub fn velocity_reference(&self) -> &[f64] {
-        &self.b
-    }
-
-    /// J̄ (m × Δm) at the last cycle.
-    pub fn task_jacobian(&self) -> &DMatrix<f64> {
-        &self.jt
-    }
-
-    /// c = ∇_η P at the last cycle.
-    pub fn criterion_gradient(&self) -> &[f64] {
-        &self.grad
     }
 
     /// Number of inequality rows (fixed).
@@ -643,7 +588,7 @@ impl QpController {
         Vec<SupportedConeT<f64>>,
     ) {
         let p = &self.primary;
-        let m = self.task.dim();
+        let m = self.tr.task.dim();
         let n_u = self.u_prev.len();
         let n_rows = m + self.rows.len();
         let width = n_u + m;
@@ -669,16 +614,16 @@ impl QpController {
     }
 
     fn fill_inequalities(&mut self) {
-        let robot = self.kin.robot();
+        let robot = self.tr.kin.robot();
         let n_u = self.u_prev.len();
         let dm = robot.platform().mobility();
         let n_eta = robot.n_eta();
-        let q = self.kin.q();
+        let q = self.tr.kin.q();
         self.g.iter_mut().for_each(|v| *v = 0.0);
         self.active_dampers = 0;
         let so = robot.steering_offset();
         let ds = robot.platform().steerability();
-        if let (Some(o), Some(w)) = (&self.settings.obstacles, self.world.as_ref())
+        if let (Some(o), Some(w)) = (&self.settings.obstacles, self.tr.world.as_ref())
             && let Some(k) = o.max_rows
             && k > 0
             && k < self.pair_order.len()
@@ -750,7 +695,7 @@ impl QpController {
                     } else {
                         slot
                     };
-                    let rep = &self.world.as_ref().expect("obstacle rows need a world").reports()[pair];
+                    let rep = &self.tr.world.as_ref().expect("obstacle rows need a world").reports()[pair];
                     self.damper_tight[r] = rep.distance < o.influence;
                     if rep.distance < o.influence {
                         for (gc, rc) in g.iter_mut().zip(&rep.row).take(n_eta) {
@@ -768,15 +713,15 @@ impl QpController {
 
     /// Writes A, q, b of a problem from J̄, G, h, c and solves it.
     fn solve(&mut self, soft: bool) -> SolverStatus {
-        let m = self.task.dim();
+        let m = self.tr.task.dim();
         let n_u = self.u_prev.len();
-        let n_eta = self.grad.len();
+        let n_eta = self.tr.grad.len();
         let width = n_u + m;
         let n_in = self.rows.len();
         // Dense A: [J̄ 0 I; G 0 0].
         for i in 0..m {
             for c in 0..n_eta {
-                self.a_dense[i * width + c] = self.jt[(i, c)];
+                self.a_dense[i * width + c] = self.tr.jt[(i, c)];
             }
             self.a_dense[i * width + n_u + i] = 1.0;
         }
@@ -793,8 +738,8 @@ impl QpController {
             *v = self.a_dense[k];
         }
         problem.q.iter_mut().for_each(|v| *v = 0.0);
-        problem.q[..n_eta].copy_from_slice(&self.grad);
-        problem.b[..m].copy_from_slice(&self.b);
+        problem.q[..n_eta].copy_from_slice(&self.tr.grad);
+        problem.b[..m].copy_from_slice(&self.tr.b);
         problem.b[m..].copy_from_slice(&self.h);
         let ok = problem.solver.update_A(&problem.nzval).is_ok()
             && problem.solver.update_q(&problem.q).is_ok()
@@ -839,13 +784,13 @@ impl QpController {
     /// Damped pseudo-inverse without inequalities, `η = g + J̄ᵀ(J̄J̄ᵀ + μ²I)⁻¹(b − J̄g)`,
     /// `g = −Q⁻¹c`, scaled uniformly into the velocity box; ζ = 0.
     fn damped_fallback(&mut self) {
-        let m = self.task.dim();
-        let n_eta = self.grad.len();
+        let m = self.tr.task.dim();
+        let n_eta = self.tr.grad.len();
         let mu2 = self.settings.fallback_damping.powi(2);
         let mut gram = nalgebra::Matrix6::identity();
         for a in 0..m {
             for c in 0..=a {
-                let s = self.jt.row(a).dot(&self.jt.row(c));
+                let s = self.tr.jt.row(a).dot(&self.tr.jt.row(c));
                 gram[(a, c)] = s;
                 gram[(c, a)] = s;
             }
@@ -855,17 +800,17 @@ impl QpController {
             self.cmd.u.iter_mut().for_each(|v| *v = f64::NAN);
             return;
         };
-        let g = |c: usize, s: &Self| -s.grad[c] / s.settings.weights[c];
+        let g = |c: usize, s: &Self| -s.tr.grad[c] / s.settings.weights[c];
         let mut y = nalgebra::Vector6::zeros();
         for i in 0..m {
-            let jg: f64 = (0..n_eta).map(|c| self.jt[(i, c)] * g(c, self)).sum();
-            y[i] = self.b[i] - jg;
+            let jg: f64 = (0..n_eta).map(|c| self.tr.jt[(i, c)] * g(c, self)).sum();
+            y[i] = self.tr.b[i] - jg;
         }
         chol.solve_mut(&mut y);
         for c in 0..n_eta {
             let mut v = g(c, self);
             for i in 0..m {
-                v += self.jt[(i, c)] * y[i];
+                v += self.tr.jt[(i, c)] * y[i];
             }
             self.cmd.u[c] = v;
         }
@@ -883,16 +828,7 @@ impl QpController {
     }
 
     fn cycle(&mut self, q: &[f64], t: f64) -> Result<()> {
-        self.kin.update(q)?;
-        if let Some(w) = self.world.as_mut() {
-            w.update(&self.kin, t)?;
-        }
-        let r = self.reference.sample(t);
-        self.task.evaluate(&self.kin, &r, &mut self.e, &mut self.b);
-        self.kin.task_jacobian_into(self.task.rows(), &mut self.jt)?;
-        let p = self
-            .criteria
-            .evaluate(&mut self.kin, self.world.as_ref(), &mut self.grad)?;
+        let p = self.tr.evaluate(q, t)?;
         self.fill_inequalities();
 
         let first = self.solve(self.settings.soft_task);
@@ -933,15 +869,8 @@ impl QpController {
         };
         self.max_violation = self.check_rows();
         self.u_prev.copy_from_slice(&self.cmd.u);
-        let rows = self.task.rows();
         self.cmd.status = status;
-        self.cmd.diagnostics = Diagnostics {
-            error_norm: self.e.iter().map(|v| v * v).sum::<f64>().sqrt(),
-            manipulability: self.kin.manipulability(rows),
-            arm_manipulability: self.kin.arm_manipulability(rows),
-            min_distance: self.world.as_ref().and_then(|w| w.min_distance()),
-            criterion: p,
-        };
+        self.cmd.diagnostics = self.tr.diagnostics(p);
         Ok(())
     }
 }
@@ -952,17 +881,10 @@ impl Controller for QpController {
     }
 
     fn robot(&self) -> &MobileManipulator {
-        self.kin.robot()
+        self.tr.kin.robot()
     }
 
     fn control(&mut self, q: &[f64], t: f64) -> Result<&Command> {
-        if !t.is_finite() {
-            return Err(Error::NonFinite {
-                what: "time t".into(),
-                index: 0,
-                value: t,
-            });
-        }
         self.cycle(q, t)?;
         Ok(&self.cmd)
     }

@@ -1,0 +1,154 @@
+//! The part of a control cycle that every EE-tracking controller shares:
+//! kinematics, distances, the reference, the task error and velocity
+//! reference `b = ξ̇* + We`, the task Jacobian J̄ and the criterion gradient
+//! `∇_η P` (SPEC §6.1, §7.1).
+
+use nalgebra::DMatrix;
+
+use super::Diagnostics;
+use crate::collision::{CollisionWorld, Obstacle};
+use crate::criteria::{Criteria, Criterion};
+use crate::error::{Error, Result};
+use crate::kinematics::Kinematics;
+use crate::model::MobileManipulator;
+use crate::task::Task;
+use crate::trajectory::Reference;
+
+/// Per-cycle tracking quantities, sized at construction.
+#[derive(Debug, Clone)]
+pub struct Tracking {
+    pub(crate) kin: Kinematics,
+    pub(crate) task: Task,
+    pub(crate) reference: Reference,
+    pub(crate) criteria: Criteria,
+    pub(crate) world: Option<CollisionWorld>,
+    pub(crate) e: Vec<f64>,
+    pub(crate) b: Vec<f64>,
+    pub(crate) grad: Vec<f64>,
+    pub(crate) jt: DMatrix<f64>,
+}
+
+impl Tracking {
+    /// Validates the reference and the criteria, checks m ≤ Δm, and builds
+    /// the collision world when there are obstacles or self-collision pairs.
+    /// `needs_world` adds the requirement of obstacles (e.g. for dampers).
+    pub(crate) fn new(
+        robot: &MobileManipulator,
+        task: Task,
+        reference: Reference,
+        criteria: Vec<Criterion>,
+        obstacles: Vec<Obstacle>,
+        needs_world: bool,
+    ) -> Result<Self> {
+        reference.validate()?;
+        if task.dim() > robot.n_eta() {
+            return Err(Error::param(
+                "task",
+                format!(
+                    "task dimension {} exceeds the degree of mobility Δm = {}",
+                    task.dim(),
+                    robot.n_eta()
+                ),
+            ));
+        }
+        let kin = Kinematics::new(robot);
+        let criteria = Criteria::new(criteria, &kin)?;
+        let world = if obstacles.is_empty() && robot.collision().self_pairs.is_empty() {
+            None
+        } else {
+            Some(CollisionWorld::new(robot, obstacles)?)
+        };
+        if (criteria.needs_distances() || needs_world) && world.is_none() {
+            return Err(Error::param(
+                "controller",
+                "obstacle criteria or dampers need obstacles",
+            ));
+        }
+        let m = task.dim();
+        Ok(Tracking {
+            e: vec![0.0; m],
+            b: vec![0.0; m],
+            grad: vec![0.0; robot.n_eta()],
+            jt: DMatrix::zeros(m, robot.n_eta()),
+            kin,
+            task,
+            reference,
+            criteria,
+            world,
+        })
+    }
+
+    /// Updates everything at (q, t) and returns the criterion value P.
+    /// No allocation.
+    pub(crate) fn evaluate(&mut self, q: &[f64], t: f64) -> Result<f64> {
+        if !t.is_finite() {
+            return Err(Error::NonFinite {
+                what: "time t".into(),
+                index: 0,
+                value: t,
+            });
+        }
+        self.kin.update(q)?;
+        if let Some(w) = self.world.as_mut() {
+            w.update(&self.kin, t)?;
+        }
+        let r = self.reference.sample(t);
+        self.task.evaluate(&self.kin, &r, &mut self.e, &mut self.b);
+        self.kin.task_jacobian_into(self.task.rows(), &mut self.jt)?;
+        self.criteria
+            .evaluate(&mut self.kin, self.world.as_ref(), &mut self.grad)
+    }
+
+    /// Diagnostics of the current cycle.
+    pub(crate) fn diagnostics(&self, criterion: f64) -> Diagnostics {
+        let rows = self.task.rows();
+        Diagnostics {
+            error_norm: self.e.iter().map(|v| v * v).sum::<f64>().sqrt(),
+            manipulability: self.kin.manipulability(rows),
+            arm_manipulability: self.kin.arm_manipulability(rows),
+            min_distance: self.world.as_ref().and_then(|w| w.min_distance()),
+            criterion,
+        }
+    }
+
+    /// The kinematics at the last cycle.
+    pub fn kinematics(&self) -> &Kinematics {
+        &self.kin
+    }
+
+    /// The collision world (when obstacles or self-collision pairs exist).
+    pub fn world(&self) -> Option<&CollisionWorld> {
+        self.world.as_ref()
+    }
+
+    /// The task.
+    pub fn task(&self) -> &Task {
+        &self.task
+    }
+
+    /// The reference trajectory.
+    pub fn reference(&self) -> &Reference {
+        &self.reference
+    }
+
+    /// The task error e at the last cycle.
+    pub fn task_error(&self) -> &[f64] {
+        &self.e
+    }
+
+    /// The velocity reference b = ξ̇* + We at the last cycle.
+    pub fn velocity_reference(&self) -> &[f64] {
+        &self.b
+    }
+
+    /// The task Jacobian J̄ (m × Δm) at the last cycle.
+    pub fn task_jacobian(&self) -> &DMatrix<f64> {
+        &self.jt
+    }
+
+    /// `∇_η P` at the last cycle (for the pseudo-inverse law after the bound
+    /// of `PinvSettings::null_space_norm_max`).
+    pub fn criterion_gradient(&self) -> &[f64] {
+        &self.grad
+    }
+}
