@@ -41,6 +41,7 @@ use serde::Deserialize;
 
 use crate::collision::{CollisionWorld, Obstacle, ObstacleShape};
 use crate::control::{
+    DecomposedController, DecomposedSettings, HeadingLaw,
     AccelerationLimit, Controller, ObstacleDamper, PinvController, PinvSettings, PseudoInverse, QpController,
     QpSettings, WheelSpeedLimits,
 };
@@ -289,6 +290,37 @@ pub enum ControllerKind {
     Pinv,
     /// The QP (Clarabel).
     Qp,
+    /// Platform tracker + arm compensation (SPEC §8).
+    Decomposed,
+}
+
+/// Platform trackers of the decomposition approach.
+#[derive(Debug, Clone, Copy, Deserialize, Default, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum TrackerKind {
+    /// Transverse functions (eps1, eps2, gain_k).
+    #[default]
+    Transverse,
+    /// Plain tracker for admissible references (gain_k = (k_x, k_y, k_θ)).
+    Feasible,
+}
+
+/// `heading = { … }` of the decomposition approach.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum HeadingSpec {
+    /// Constant heading, rad.
+    Constant {
+        /// θ_r.
+        angle: f64,
+    },
+    /// Along the EE reference velocity.
+    Tangent {},
+    /// Towards a point (x, y), m.
+    Facing {
+        /// The point.
+        point: [f64; 2],
+    },
 }
 
 /// Hard or soft task for the QP.
@@ -387,6 +419,22 @@ pub struct ControllerSpec {
     pub obstacle_dampers: Option<ObstacleDampersSpec>,
     /// QP: Clarabel settings.
     pub solver: Option<SolverSpec>,
+    /// Decomposed: platform tracker (default transverse).
+    pub platform_tracker: Option<TrackerKind>,
+    /// Decomposed: ε1, m.
+    pub eps1: Option<f64>,
+    /// Decomposed: ε2, rad.
+    pub eps2: Option<f64>,
+    /// Decomposed: tracker gain K (3 values, default 1).
+    pub gain_k: Option<[f64; 3]>,
+    /// Decomposed: heading law of the platform reference (default tangent).
+    pub heading: Option<HeadingSpec>,
+    /// Decomposed: preferred arm posture q_a⁰ (default: the initial one).
+    pub preferred_arm: Option<Vec<f64>>,
+    /// Decomposed: null-space centring gain on q_a⁰ (default 0).
+    pub centring_gain: Option<f64>,
+    /// Decomposed: α(0) (default 0).
+    pub alpha0: Option<f64>,
     /// Null-space criteria (weighted sum).
     #[serde(default)]
     pub criteria: Vec<CriterionSpec>,
@@ -861,7 +909,53 @@ impl Scenario {
                 )?))
             }
             ControllerKind::Qp => Ok(Box::new(self.qp_controller()?)),
+            ControllerKind::Decomposed => Ok(Box::new(self.decomposed_controller()?)),
         }
+    }
+
+    /// The decomposed controller described by the `[controller]` table.
+    pub fn decomposed_controller(&self) -> Result<DecomposedController> {
+        use crate::control::transverse::{FeasibleTracker, TransverseFunction, TransverseFunctionController};
+        let c = &self.controller;
+        if !self.criteria.is_empty() {
+            return Err(Error::param(
+                "controller.criteria",
+                "the decomposed controller takes no criteria (use centring_gain)",
+            ));
+        }
+        let gain = c.gain_k.unwrap_or([1.0; 3]);
+        let tracker: Box<dyn crate::control::transverse::PlatformTracker> = match c.platform_tracker.unwrap_or_default() {
+            TrackerKind::Transverse => {
+                let eps1 = c.eps1.ok_or_else(|| Error::param("controller.eps1", "required with the transverse tracker"))?;
+                let eps2 = c.eps2.ok_or_else(|| Error::param("controller.eps2", "required with the transverse tracker"))?;
+                Box::new(TransverseFunctionController::new(TransverseFunction::new(eps1, eps2)?, gain)?)
+            }
+            TrackerKind::Feasible => {
+                if gain.iter().any(|k| !(k.is_finite() && *k > 0.0)) {
+                    return Err(Error::param("controller.gain_k", "must be positive"));
+                }
+                Box::new(FeasibleTracker { gain })
+            }
+        };
+        let heading = match &c.heading {
+            None | Some(HeadingSpec::Tangent {}) => HeadingLaw::Tangent,
+            Some(HeadingSpec::Constant { angle }) => HeadingLaw::Constant(*angle),
+            Some(HeadingSpec::Facing { point }) => HeadingLaw::Facing { point: *point },
+        };
+        let ao = self.robot.arm_offset();
+        DecomposedController::new(
+            &self.robot,
+            self.task.clone(),
+            self.reference.clone(),
+            self.obstacles.clone(),
+            DecomposedSettings {
+                tracker,
+                heading,
+                preferred_arm: c.preferred_arm.clone().unwrap_or_else(|| self.q0[ao..].to_vec()),
+                centring_gain: c.centring_gain.unwrap_or(0.0),
+                alpha0: c.alpha0.unwrap_or(0.0),
+            },
+        )
     }
 
     /// The QP settings described by the `[controller]` table (for any kind,

@@ -5,7 +5,9 @@
 //! whose `status` says how the command was obtained; `Err` is reserved for
 //! misuse (a q of the wrong length, NaN in q). A command never holds NaN.
 
+mod decomposed;
 mod pinv;
+pub mod transverse;
 mod qp;
 mod tracking;
 
@@ -14,6 +16,7 @@ pub use qp::{
     AccelerationLimit, JointLimitDamper, ObstacleDamper, QpController, QpSettings, SolverSettings, VelocityBounds,
     WheelSpeedLimits,
 };
+pub use decomposed::{DecomposedController, DecomposedSettings, HeadingLaw, PlatformPlanner};
 pub use tracking::Tracking;
 
 use crate::error::Result;
