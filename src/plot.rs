@@ -425,12 +425,25 @@ fn topview(scenario: &Scenario, rows: &[LogRow]) -> Result<String> {
     if has_posture {
         panel.polyline(&mut svg, base.iter().copied(), COLORS[3], 1.5, false);
     }
+    if scenario.controller.kind == crate::problem::ControllerKind::Decomposed
+        && let Ok(c) = scenario.decomposed_controller()
+    {
+        let pr: Vec<(f64, f64)> = rows
+            .iter()
+            .map(|r| {
+                let (g, _) = c.planner().sample(&scenario.reference, r.t);
+                (g.x, g.y)
+            })
+            .collect();
+        panel.polyline(&mut svg, pr.into_iter(), COLORS[4], 1.5, true);
+    }
     panel.legend(
         &mut svg,
         &[
             ("EE reference", COLORS[1], true),
             ("EE path", COLORS[0], false),
             ("platform path (O')", COLORS[3], false),
+            ("platform reference (decomposition)", COLORS[4], true),
             ("manipulability ellipse ×0.15", COLORS[2], false),
             ("robot snapshots (darker = later)", "#555555", false),
         ],
@@ -442,7 +455,9 @@ fn topview(scenario: &Scenario, rows: &[LogRow]) -> Result<String> {
 fn timeplots(scenario: &Scenario, rows: &[LogRow]) -> String {
     let t_end = rows.last().map_or(1.0, |r| r.t).max(1e-9);
     let has_dist = rows.iter().any(|r| r.min_distance.is_some());
-    let n_panels = if has_dist { 3 } else { 2 };
+    // Decomposition: platform error against its reference and the bound.
+    let platform = platform_error(scenario, rows);
+    let n_panels = 2 + usize::from(has_dist) + 2 * usize::from(platform.is_some());
     let (pw, ph) = (760.0, 200.0);
     let mut svg = String::new();
     let _ = writeln!(
@@ -528,8 +543,57 @@ fn timeplots(scenario: &Scenario, rows: &[LogRow]) -> String {
             &[("d_min", COLORS[0], false), ("contact (d = 0)", COLORS[1], true)],
         );
     }
+    if let Some((errors, bound, eps2)) = platform {
+        let base = 2 + usize::from(has_dist);
+        let yr = range(errors.iter().map(|e| e.1).chain([0.0, bound * 1.1]));
+        let p = mk(base, yr, false);
+        p.axes(
+            &mut svg,
+            "t [s]",
+            "‖p − p_r‖ [m]",
+            "platform position error and the bound ε1√(1+ε2²/16)",
+        );
+        let band = [(0.0, 0.0), (t_end, 0.0), (t_end, bound), (0.0, bound)];
+        p.polygon(&mut svg, &band, "rgba(44,160,44,0.15)", "none");
+        p.polyline(&mut svg, errors.iter().map(|e| (e.0, e.1)), COLORS[0], 1.5, false);
+        p.legend(
+            &mut svg,
+            &[("‖p − p_r‖", COLORS[0], false), ("bound (band)", COLORS[2], false)],
+        );
+        let yr = range(errors.iter().map(|e| e.2).chain([-eps2 * 1.1, eps2 * 1.1]));
+        let p = mk(base + 1, yr, false);
+        p.axes(
+            &mut svg,
+            "t [s]",
+            "θ − θ_r [rad]",
+            "platform heading error and the bound ±ε2",
+        );
+        let band = [(0.0, -eps2), (t_end, -eps2), (t_end, eps2), (0.0, eps2)];
+        p.polygon(&mut svg, &band, "rgba(44,160,44,0.15)", "none");
+        p.polyline(&mut svg, errors.iter().map(|e| (e.0, e.2)), COLORS[0], 1.5, false);
+    }
     svg.push_str("</svg>\n");
     svg
+}
+
+/// For a decomposition scenario with transverse functions: per row
+/// (t, ‖p − p_r‖, wrap(θ − θ_r)), and the bounds ε1√(1+ε2²/16) and ε2.
+#[allow(clippy::type_complexity)]
+fn platform_error(scenario: &Scenario, rows: &[LogRow]) -> Option<(Vec<(f64, f64, f64)>, f64, f64)> {
+    if scenario.controller.kind != crate::problem::ControllerKind::Decomposed {
+        return None;
+    }
+    let c = scenario.decomposed_controller().ok()?;
+    let (e1, e2) = (scenario.controller.eps1?, scenario.controller.eps2?);
+    let errors = rows
+        .iter()
+        .map(|r| {
+            let (g, _) = c.planner().sample(&scenario.reference, r.t);
+            let dp = ((r.q[0] - g.x).powi(2) + (r.q[1] - g.y).powi(2)).sqrt();
+            (r.t, dp, crate::math::wrap_angle(r.q[2] - g.z))
+        })
+        .collect();
+    Some((errors, e1 * (1.0 + e2 * e2 / 16.0).sqrt(), e2))
 }
 
 /// Overlaid time plots of two runs (pseudo-inverse and QP): ‖e‖ (log) and,

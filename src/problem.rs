@@ -41,9 +41,8 @@ use serde::Deserialize;
 
 use crate::collision::{CollisionWorld, Obstacle, ObstacleShape};
 use crate::control::{
-    DecomposedController, DecomposedSettings, HeadingLaw,
-    AccelerationLimit, Controller, ObstacleDamper, PinvController, PinvSettings, PseudoInverse, QpController,
-    QpSettings, WheelSpeedLimits,
+    AccelerationLimit, Controller, DecomposedController, DecomposedSettings, HeadingLaw, ObstacleDamper,
+    PinvController, PinvSettings, PseudoInverse, QpController, QpSettings, WheelSpeedLimits,
 };
 use crate::criteria::{Criterion, CriterionKind};
 use crate::error::{Error, Result};
@@ -924,11 +923,19 @@ impl Scenario {
             ));
         }
         let gain = c.gain_k.unwrap_or([1.0; 3]);
-        let tracker: Box<dyn crate::control::transverse::PlatformTracker> = match c.platform_tracker.unwrap_or_default() {
+        let tracker: Box<dyn crate::control::transverse::PlatformTracker> = match c.platform_tracker.unwrap_or_default()
+        {
             TrackerKind::Transverse => {
-                let eps1 = c.eps1.ok_or_else(|| Error::param("controller.eps1", "required with the transverse tracker"))?;
-                let eps2 = c.eps2.ok_or_else(|| Error::param("controller.eps2", "required with the transverse tracker"))?;
-                Box::new(TransverseFunctionController::new(TransverseFunction::new(eps1, eps2)?, gain)?)
+                let eps1 = c
+                    .eps1
+                    .ok_or_else(|| Error::param("controller.eps1", "required with the transverse tracker"))?;
+                let eps2 = c
+                    .eps2
+                    .ok_or_else(|| Error::param("controller.eps2", "required with the transverse tracker"))?;
+                Box::new(TransverseFunctionController::new(
+                    TransverseFunction::new(eps1, eps2)?,
+                    gain,
+                )?)
             }
             TrackerKind::Feasible => {
                 if gain.iter().any(|k| !(k.is_finite() && *k > 0.0)) {

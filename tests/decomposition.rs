@@ -71,8 +71,16 @@ fn d0_modified_error_decays_exactly() {
     // SPEC §9 D0: p_r = (cos 0.3t + 0.2t, 0.5 sin 0.5t), θ_r = 0.4 sin 0.2t + 0.1t.
     let reference = |t: f64| {
         (
-            Vector3::new((0.3 * t).cos() + 0.2 * t, 0.5 * (0.5 * t).sin(), 0.4 * (0.2 * t).sin() + 0.1 * t),
-            Vector3::new(-0.3 * (0.3 * t).sin() + 0.2, 0.25 * (0.5 * t).cos(), 0.08 * (0.2 * t).cos() + 0.1),
+            Vector3::new(
+                (0.3 * t).cos() + 0.2 * t,
+                0.5 * (0.5 * t).sin(),
+                0.4 * (0.2 * t).sin() + 0.1 * t,
+            ),
+            Vector3::new(
+                -0.3 * (0.3 * t).sin() + 0.2,
+                0.25 * (0.5 * t).cos(),
+                0.08 * (0.2 * t).cos() + 0.1,
+            ),
         )
     };
     let tf = TransverseFunction::new(0.2, 0.5).unwrap();
@@ -82,7 +90,11 @@ fn d0_modified_error_decays_exactly() {
     let worst = samples
         .iter()
         .map(|(t, _, zb, _)| {
-            let e = Vector3::new(zb0.x * (-k[0] * t).exp(), zb0.y * (-k[1] * t).exp(), zb0.z * (-k[2] * t).exp());
+            let e = Vector3::new(
+                zb0.x * (-k[0] * t).exp(),
+                zb0.y * (-k[1] * t).exp(),
+                zb0.z * (-k[2] * t).exp(),
+            );
             (zb - e).abs().max()
         })
         .fold(0.0, f64::max);
@@ -98,7 +110,10 @@ fn transversality_and_error_algebra() {
     for (e1, e2) in [(0.15, 0.3), (0.1, 0.05), (0.2, 1.5), (0.05, 0.01)] {
         let tf = TransverseFunction::new(e1, e2).unwrap();
         let m = tf.min_abs_det();
-        assert!(m > 0.0 && m >= 0.5 * e1 * e2 * e2.cos() - 1e-12, "ε = ({e1}, {e2}): min|D| = {m}");
+        assert!(
+            m > 0.0 && m >= 0.5 * e1 * e2 * e2.cos() - 1e-12,
+            "ε = ({e1}, {e2}): min|D| = {m}"
+        );
         if e2 < 0.1 {
             assert!((m - e1 * e2 / 2.0).abs() < 0.01 * e1 * e2, "≈ ε1ε2/2: {m}");
         }
@@ -117,7 +132,9 @@ fn transversality_and_error_algebra() {
     assert!(TransverseFunction::new(0.1, PI / 2.0).is_err());
     assert!(TransverseFunction::new(0.0, 0.3).is_err());
     assert!(TransverseFunction::new(0.1, -0.3).is_err());
-    let text = std::fs::read_to_string(problems_dir().join("../d2_facing.toml")).unwrap().replace("eps2 = 0.3", "eps2 = 2.0");
+    let text = std::fs::read_to_string(problems_dir().join("../d2_facing.toml"))
+        .unwrap()
+        .replace("eps2 = 0.3", "eps2 = 2.0");
     let err = Scenario::from_toml_str(&text, &problems_dir().join(".."), std::path::Path::new("<t>"), "t").unwrap_err();
     assert!(err.to_string().contains("eps2"), "{err}");
 }
@@ -130,7 +147,15 @@ fn heading_crossing_pi_gives_no_error_spike() {
         (Vector3::new(0.1 * t, 0.05 * t, th), Vector3::new(0.1, 0.05, 0.2))
     };
     let tf = TransverseFunction::new(0.15, 0.3).unwrap();
-    let samples = tf_closed_loop(tf, [1.0; 3], reference, Vector3::new(0.1, -0.1, PI - 0.3), 0.0, 1e-3, 6.0);
+    let samples = tf_closed_loop(
+        tf,
+        [1.0; 3],
+        reference,
+        Vector3::new(0.1, -0.1, PI - 0.3),
+        0.0,
+        1e-3,
+        6.0,
+    );
     let zb0 = samples[0].2;
     for (t, _, zb, _) in &samples {
         let e = zb0 * (-t).exp();
@@ -155,7 +180,10 @@ fn d1_admissible_reference_is_tracked_with_a_trailing_offset() {
     let c = s.decomposed_controller().unwrap();
     assert!((0..100).all(|i| c.planner().lateral_velocity(&s.reference, i as f64 * 0.4).abs() < 1e-9));
     let rows = run(&s);
-    let after: Vec<_> = platform_errors(&s, &rows).into_iter().filter(|(t, _, _)| *t > 10.0).collect();
+    let after: Vec<_> = platform_errors(&s, &rows)
+        .into_iter()
+        .filter(|(t, _, _)| *t > 10.0)
+        .collect();
     let dp = after.iter().map(|x| x.1).fold(0.0, f64::max);
     let dth = after.iter().map(|x| x.2).fold(0.0, f64::max);
     assert!(dp <= 0.1504 + 1e-4 && dp > 0.1, "‖p − p_r‖ max {dp}");
@@ -168,15 +196,26 @@ fn d1_admissible_reference_is_tracked_with_a_trailing_offset() {
 fn d2_non_admissible_reference_stays_in_the_bound_and_the_ee_is_exact() {
     let s = scenario("d2_facing.toml");
     let c = s.decomposed_controller().unwrap();
-    assert!(c.planner().lateral_velocity(&s.reference, 20.0).abs() > 0.05, "the reference is sideways");
+    assert!(
+        c.planner().lateral_velocity(&s.reference, 20.0).abs() > 0.05,
+        "the reference is sideways"
+    );
     let rows = run(&s);
-    let after: Vec<_> = platform_errors(&s, &rows).into_iter().filter(|(t, _, _)| *t > 10.0).collect();
+    let after: Vec<_> = platform_errors(&s, &rows)
+        .into_iter()
+        .filter(|(t, _, _)| *t > 10.0)
+        .collect();
     let dp = after.iter().map(|x| x.1).fold(0.0, f64::max);
     let dth = after.iter().map(|x| x.2).fold(0.0, f64::max);
     assert!(dp <= 0.1504 + 1e-4, "‖p − p_r‖ max {dp}");
     assert!(dth <= 0.3 + 1e-4 && dth > 0.25, "|θ − θ_r| max {dth}");
     let peak = |i: usize| rows.iter().map(|r| r.u[i].abs()).fold(0.0, f64::max);
-    assert!((peak(0) - 0.62).abs() < 0.02 && (peak(1) - 1.25).abs() < 0.02, "peaks v {} ω {}", peak(0), peak(1));
+    assert!(
+        (peak(0) - 0.62).abs() < 0.02 && (peak(1) - 1.25).abs() < 0.02,
+        "peaks v {} ω {}",
+        peak(0),
+        peak(1)
+    );
     let sin_q2 = rows.iter().map(|r| r.q[4].sin().abs()).fold(f64::INFINITY, f64::min);
     assert!((sin_q2 - 0.88).abs() < 0.01, "min |sin q2| = {sin_q2}");
     // The comparison the issue asks for: the decomposition keeps the EE error
@@ -184,10 +223,18 @@ fn d2_non_admissible_reference_stays_in_the_bound_and_the_ee_is_exact() {
     let task = s.task.clone();
     let sum = tandem::sim::Summary::from_rows(&s.name, "decomposed", &task, &rows, None);
     assert!(sum.tracking_error_max <= 1e-8, "EE error {}", sum.tracking_error_max);
-    assert!(sum.arm_manipulability_min > 0.2, "arm w_a min {}", sum.arm_manipulability_min);
+    assert!(
+        sum.arm_manipulability_min > 0.2,
+        "arm w_a min {}",
+        sum.arm_manipulability_min
+    );
     // The residual measures the RK4 chord against the mid-step heading; with
     // |ω| up to 1.25 rad/s and dt = 5 ms it is O(dt²·|v||ω|), not slip.
-    assert!(sum.nonholonomic_residual_max < 1e-5, "{}", sum.nonholonomic_residual_max);
+    assert!(
+        sum.nonholonomic_residual_max < 1e-5,
+        "{}",
+        sum.nonholonomic_residual_max
+    );
 }
 
 #[test]
@@ -210,7 +257,11 @@ fn ee_error_decays_exponentially_from_a_perturbed_start() {
             .fold(0.0, f64::max);
         assert!(worst <= 1e-6, "{file}: ė ≠ −K_a e, deviation {worst:e}");
         let r2 = rows.iter().find(|r| (r.t - 2.0).abs() < 1e-9).unwrap();
-        assert!((r2.error_norm - at2).abs() < 0.1 * at2, "{file}: ‖e(2)‖ = {}", r2.error_norm);
+        assert!(
+            (r2.error_norm - at2).abs() < 0.1 * at2,
+            "{file}: ‖e(2)‖ = {}",
+            r2.error_norm
+        );
     }
 }
 
@@ -233,8 +284,14 @@ fn d2_scale_bounds_shrink_and_velocities_grow() {
         assert!(dp <= bound + 1e-4, "{file}: ‖p − p_r‖ {dp} > {bound}");
         let pv = rows.iter().map(|r| r.u[0].abs()).fold(0.0, f64::max);
         let pw = rows.iter().map(|r| r.u[1].abs()).fold(0.0, f64::max);
-        assert!((pv - v).abs() < 0.03 * v && (pw - w).abs() < 0.03 * w, "{file}: peaks v {pv}, ω {pw}");
+        assert!(
+            (pv - v).abs() < 0.03 * v && (pw - w).abs() < 0.03 * w,
+            "{file}: peaks v {pv}, ω {pw}"
+        );
         results.push((dp, pv, pw));
     }
-    assert!(results[0].0 > results[1].0 && results[1].0 > results[2].0, "bounds shrink with ε");
+    assert!(
+        results[0].0 > results[1].0 && results[1].0 > results[2].0,
+        "bounds shrink with ε"
+    );
 }

@@ -72,7 +72,8 @@ impl PlatformPlanner {
             HeadingLaw::Constant(_) => 0.0,
             _ => {
                 let h = 1e-5;
-                crate::math::wrap_angle(self.heading_at(reference, t + h) - self.heading_at(reference, t - h)) / (2.0 * h)
+                crate::math::wrap_angle(self.heading_at(reference, t + h) - self.heading_at(reference, t - h))
+                    / (2.0 * h)
             }
         };
         let rr0 = rot2(theta) * self.r0;
@@ -134,12 +135,18 @@ impl DecomposedController {
         if !matches!(robot.platform().geometry(), PlatformGeometry::Unicycle { .. }) {
             return Err(Error::param(
                 "controller.kind",
-                format!("the decomposition approach needs a unicycle platform, got {}", robot.platform().class_name()),
+                format!(
+                    "the decomposition approach needs a unicycle platform, got {}",
+                    robot.platform().class_name()
+                ),
             ));
         }
         let na = robot.arm().dof();
         if task.dim() > na {
-            return Err(Error::param("task", format!("the arm ({na} joints) cannot compensate a task of {} rows", task.dim())));
+            return Err(Error::param(
+                "task",
+                format!("the arm ({na} joints) cannot compensate a task of {} rows", task.dim()),
+            ));
         }
         crate::error::check_vector("controller.preferred_arm", &settings.preferred_arm, na)?;
         if !(settings.centring_gain.is_finite() && settings.centring_gain >= 0.0) {

@@ -7,16 +7,16 @@
 
 mod decomposed;
 mod pinv;
-pub mod transverse;
 mod qp;
 mod tracking;
+pub mod transverse;
 
+pub use decomposed::{DecomposedController, DecomposedSettings, HeadingLaw, PlatformPlanner};
 pub use pinv::{PinvController, PinvSettings, PseudoInverse};
 pub use qp::{
     AccelerationLimit, JointLimitDamper, ObstacleDamper, QpController, QpSettings, SolverSettings, VelocityBounds,
     WheelSpeedLimits,
 };
-pub use decomposed::{DecomposedController, DecomposedSettings, HeadingLaw, PlatformPlanner};
 pub use tracking::Tracking;
 
 use crate::error::Result;

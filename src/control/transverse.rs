@@ -49,7 +49,10 @@ impl TransverseFunction {
             return Err(Error::param("controller.eps1", format!("ε1 must be > 0, got {eps1}")));
         }
         if !(eps2 > 0.0 && eps2 < std::f64::consts::FRAC_PI_2) {
-            return Err(Error::param("controller.eps2", format!("ε2 must be in (0, π/2), got {eps2}")));
+            return Err(Error::param(
+                "controller.eps2",
+                format!("ε2 must be in (0, π/2), got {eps2}"),
+            ));
         }
         Ok(TransverseFunction { eps1, eps2 })
     }
@@ -136,7 +139,10 @@ impl TransverseFunctionController {
     /// With f(α) and the gain K = diag(k1, k2, k3) ≻ 0.
     pub fn new(tf: TransverseFunction, gain: [f64; 3]) -> Result<Self> {
         if gain.iter().any(|k| !(k.is_finite() && *k > 0.0)) {
-            return Err(Error::param("controller.gain_k", format!("K must be positive, got {gain:?}")));
+            return Err(Error::param(
+                "controller.gain_k",
+                format!("K must be positive, got {gain:?}"),
+            ));
         }
         Ok(TransverseFunctionController {
             tf,
