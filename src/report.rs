@@ -5,7 +5,8 @@
 //! `t`, `q_<name>` (configuration), `u_<name>` (command η then ζ),
 //! `xi_<c>` / `xi_ref_<c>` (task location and reference), `error_norm`,
 //! `manipulability`, `arm_manipulability`, `min_distance` (m, empty without
-//! obstacles), `min_joint_margin`, `nonholonomic_residual` (m/s), `status`,
+//! obstacles), `min_joint_margin`, `nonholonomic_residual` (m/s), `reference_lateral_velocity` (m/s,
+//! decomposition approach only), `status`,
 //! `cycle_us`. Rows are written as they are produced, so a run that stops on
 //! an error keeps its log.
 
@@ -42,6 +43,7 @@ pub fn csv_header(scenario: &Scenario, xi_names: &[&str]) -> String {
             "min_distance",
             "min_joint_margin",
             "nonholonomic_residual",
+            "reference_lateral_velocity",
             "status",
             "cycle_us",
         ]
@@ -61,13 +63,14 @@ pub fn csv_line(row: &LogRow) -> String {
     let opt = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
     let _ = write!(
         s,
-        ",{},{},{},{},{},{},{},{:.3}",
+        ",{},{},{},{},{},{},{},{},{:.3}",
         row.error_norm,
         row.manipulability,
         row.arm_manipulability,
         opt(row.min_distance),
         opt(row.min_joint_margin),
         row.nonholonomic_residual,
+        opt(row.reference_lateral_velocity),
         row.status,
         row.cycle_us
     );

@@ -93,6 +93,9 @@ pub struct LogRow {
     /// Sideways slip of the step that led to this state:
     /// max |non-slip row · Δξ_p/dt| at the mid-step heading (m/s).
     pub nonholonomic_residual: f64,
+    /// Lateral body velocity of the platform reference, m/s (decomposition
+    /// approach: 0 iff the reference is admissible for a unicycle).
+    pub reference_lateral_velocity: Option<f64>,
     /// Controller status name.
     pub status: &'static str,
     /// Wall time of the control cycle at this step, µs.
@@ -230,20 +233,20 @@ pub fn simulate(
         t: f64,
         u: &mut [f64],
         xr: &mut [f64],
-    ) -> Result<&'static str> {
+    ) -> Result<(&'static str, Option<f64>)> {
         if !x.is_empty() {
             c.set_state(x);
         }
         let cmd = c.control(q, t)?;
         u.copy_from_slice(&cmd.u);
         xr.copy_from_slice(&cmd.state_rate);
-        Ok(cmd.status.name())
+        Ok((cmd.status.name(), cmd.diagnostics.reference_lateral_velocity))
     }
 
     for k in 0..=n_steps {
         let t = k as f64 * dt;
         let start = Instant::now();
-        let status = match eval(controller, &q, &x, t, &mut u, &mut xrate) {
+        let (status, lateral) = match eval(controller, &q, &x, t, &mut u, &mut xrate) {
             Ok(s) => s,
             Err(e) => return Ok(SimOutcome { rows, error: Some(e) }),
         };
@@ -260,6 +263,7 @@ pub fn simulate(
             min_distance: None,
             min_joint_margin: None,
             nonholonomic_residual: last_residual,
+            reference_lateral_velocity: lateral,
             status,
             cycle_us,
         };

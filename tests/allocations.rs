@@ -106,8 +106,10 @@ fn the_counter_sees_allocations() {
 }
 
 #[test]
-fn pseudo_inverse_control_cycle_does_not_allocate() {
+fn pseudo_inverse_and_decomposed_control_cycles_do_not_allocate() {
     for file in [
+        "d2_facing.toml",
+        "s3_sideways_decomposed.toml",
         "g2_obstacle.toml",
         "g3b_manipulability_product.toml",
         "s1_whiteboard_pinv.toml",

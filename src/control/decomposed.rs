@@ -264,6 +264,7 @@ impl DecomposedController {
             self.cmd.status = ControlStatus::SafeStop;
         }
         self.cmd.diagnostics = self.tr.diagnostics(p);
+        self.cmd.diagnostics.reference_lateral_velocity = Some(self.lateral);
         Ok(())
     }
 

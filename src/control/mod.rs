@@ -97,6 +97,9 @@ pub struct Diagnostics {
     pub min_distance: Option<f64>,
     /// Value of the criterion P.
     pub criterion: f64,
+    /// Decomposition approach: lateral body velocity ν_{r,y} of the platform
+    /// reference (m/s; 0 iff admissible for a unicycle).
+    pub reference_lateral_velocity: Option<f64>,
 }
 
 /// The output of a control cycle.

@@ -108,6 +108,7 @@ impl Tracking {
             arm_manipulability: self.kin.arm_manipulability(rows),
             min_distance: self.world.as_ref().and_then(|w| w.min_distance()),
             criterion,
+            reference_lateral_velocity: None,
         }
     }
 
