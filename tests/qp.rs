@@ -599,3 +599,50 @@ fn compare_and_bench_commands() {
     assert!(v["ratio_median"].as_f64().unwrap() > 0.0 && v["qp_iterations_median"].as_f64().unwrap() >= 1.0);
     assert!(v["allocations_per_cycle"]["pinv"].is_number() && v["allocations_per_cycle"]["qp"].is_number());
 }
+
+#[test]
+fn acceleration_limits_bound_the_change_of_command() {
+    let mut s = scenario("qp_q2_obstacle.toml");
+    s.controller.acceleration_max = Some(tandem::problem::Gain::Scalar(2.0));
+    let mut qp = s.qp_controller().unwrap();
+    let mut q = s.q0.clone();
+    let mut next = q.clone();
+    let mut prev = vec![0.0; s.robot.n_u()];
+    let mut limited = 0;
+    for k in 0..600 {
+        let u = qp.control(&q, k as f64 * 0.01).unwrap().u.clone();
+        for (a, b) in u.iter().zip(&prev) {
+            assert!((a - b).abs() <= 2.0 * 0.01 + 1e-6, "step {k}: |Δu| = {}", (a - b).abs());
+            if (a - b).abs() > 2.0 * 0.01 - 1e-6 {
+                limited += 1;
+            }
+        }
+        prev = u.clone();
+        s.robot.integrate(&q, &u, 0.01, &mut next).unwrap();
+        q.copy_from_slice(&next);
+    }
+    assert!(limited > 0, "the limit never acted");
+}
+
+#[test]
+fn steering_limits_damp_the_steering_rate() {
+    // Car-like base with β close to its upper limit 0.6 rad: the steering
+    // damper row caps ζ ≤ ξ (β_max − β − ρ_s)/(ρ_i − ρ_s); the steering
+    // rate bound |ζ| ≤ 1 rad/s also holds.
+    let robot = robot_file("car_panda.toml");
+    let task = Task::new(TaskRows::Position, &[2.0], 2.0).unwrap();
+    let mut settings = QpSettings::for_robot(&robot);
+    settings.soft_task = true;
+    settings.joint_limits = Some(QpSettings::joint_damper(&robot, 0.2, 0.02, 1.0));
+    let mut qp = QpController::new(&robot, task, reference(), vec![], vec![], settings).unwrap();
+    let mut q = random_q(&robot, &mut Rng::new(5));
+    q[3] = 0.55;
+    qp.control(&q, 0.0).unwrap();
+    let (g, h) = qp.inequalities();
+    let zeta = robot.n_eta();
+    let row = (0..g.nrows()).find(|&r| g[(r, zeta)] > 0.5).expect("an upper row on ζ");
+    let expected = (0.6 - 0.55 - 0.02) / (0.2 - 0.02);
+    assert!((h[row] - expected).abs() < 1e-12, "h = {} vs {expected}", h[row]);
+    let cmd = qp.last_command();
+    assert!(cmd.u[zeta] <= expected + 1e-6 && cmd.u[zeta].abs() <= 1.0 + 1e-6);
+}
