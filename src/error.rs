@@ -154,3 +154,21 @@ pub(crate) fn check_vector(what: &str, values: &[f64], expected: usize) -> Resul
     }
     Ok(())
 }
+
+/// Reads a text file; returns its text, its folder (for resolving relative
+/// paths inside it) and its file stem (a default name).
+pub(crate) fn read_text_file(path: &std::path::Path) -> Result<(String, PathBuf, String)> {
+    let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let dir = path
+        .parent()
+        .map(std::path::Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."));
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    Ok((text, dir, stem))
+}

@@ -182,6 +182,19 @@ fn log_ticks(a: f64, b: f64) -> Vec<f64> {
     (lo..=hi).step_by(every).map(|e| 10f64.powi(e)).collect()
 }
 
+/// Decade-aligned range of the positive finite values (at least one decade,
+/// within [1e−16, 1e300]).
+fn log_range(values: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
+    let emax = values
+        .clone()
+        .filter(|v| v.is_finite())
+        .fold(1e-16, f64::max)
+        .min(1e300);
+    let emin = values.filter(|v| *v > 0.0 && v.is_finite()).fold(emax, f64::min);
+    let lo = 10f64.powf(emin.max(1e-16).log10().floor());
+    (lo, 10f64.powf(emax.log10().ceil()).max(lo * 10.0))
+}
+
 fn fmt_tick(v: f64) -> String {
     if v.abs() < 1e-12 {
         "0".into()
@@ -475,19 +488,7 @@ fn timeplots(scenario: &Scenario, rows: &[LogRow]) -> String {
         log_y,
     };
     // ‖e‖, log scale.
-    let emax = rows
-        .iter()
-        .map(|r| r.error_norm)
-        .filter(|v| v.is_finite())
-        .fold(1e-16, f64::max)
-        .min(1e300);
-    let emin = rows
-        .iter()
-        .map(|r| r.error_norm)
-        .filter(|v| *v > 0.0)
-        .fold(emax, f64::min);
-    let lo = 10f64.powf(emin.max(1e-16).log10().floor());
-    let hi = 10f64.powf(emax.log10().ceil()).max(lo * 10.0);
+    let (lo, hi) = log_range(rows.iter().map(|r| r.error_norm));
     let p = mk(0, (lo, hi), true);
     p.axes(&mut svg, "t [s]", "‖e‖", &format!("{} — tracking error", scenario.name));
     p.polyline(
@@ -619,18 +620,7 @@ pub fn write_comparison(scenario: &Scenario, pinv: &[LogRow], qp: &[LogRow], pat
         yr,
         log_y,
     };
-    let finite = |v: f64| v.is_finite();
-    let emax = all()
-        .map(|r| r.error_norm)
-        .filter(|v| finite(*v))
-        .fold(1e-16, f64::max)
-        .min(1e300);
-    let emin = all()
-        .map(|r| r.error_norm)
-        .filter(|v| *v > 0.0 && finite(*v))
-        .fold(emax, f64::min);
-    let lo = 10f64.powf(emin.max(1e-16).log10().floor());
-    let hi = 10f64.powf(emax.log10().ceil()).max(lo * 10.0);
+    let (lo, hi) = log_range(all().map(|r| r.error_norm));
     let p = mk(0, (lo, hi), true);
     p.axes(
         &mut svg,

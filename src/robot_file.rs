@@ -27,7 +27,7 @@
 //! Every table rejects unknown keys. A URDF path is resolved relative to the
 //! robot file's folder.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde::Deserialize;
 
@@ -493,18 +493,7 @@ impl MobileManipulator {
     /// file's folder.
     pub fn from_file(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let dir = path
-            .parent()
-            .map(Path::to_path_buf)
-            .unwrap_or_else(|| PathBuf::from("."));
-        let stem = path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
+        let (text, dir, stem) = crate::error::read_text_file(path)?;
         Self::from_toml_str_named(&text, &dir, path, &stem)
     }
 

@@ -13,19 +13,7 @@ use tandem::control::transverse::{
 };
 use tandem::math::wrap_angle;
 use tandem::problem::Scenario;
-use tandem::sim::{LogRow, simulate};
-
-fn scenario(name: &str) -> Scenario {
-    Scenario::from_file(problems_dir().join("..").join(name)).unwrap()
-}
-
-fn run(s: &Scenario) -> Vec<LogRow> {
-    let mut c = s.controller().unwrap();
-    let mut m = s.monitor().unwrap();
-    let out = simulate(c.as_mut(), &mut m, &s.q0, &s.simulation, &mut |_| {}).unwrap();
-    assert!(out.error.is_none(), "{:?}", out.error);
-    out.rows
-}
+use tandem::sim::LogRow;
 
 /// Closed loop of the unicycle with a transverse-function tracker and an
 /// analytic reference, RK4 on (x, y, θ, α); returns (t, z̄(t)) samples.
@@ -179,7 +167,7 @@ fn d1_admissible_reference_is_tracked_with_a_trailing_offset() {
     let s = scenario("d1_parallel.toml");
     let c = s.decomposed_controller().unwrap();
     assert!((0..100).all(|i| c.planner().lateral_velocity(&s.reference, i as f64 * 0.4).abs() < 1e-9));
-    let rows = run(&s);
+    let rows = run_scenario(&s);
     let after: Vec<_> = platform_errors(&s, &rows)
         .into_iter()
         .filter(|(t, _, _)| *t > 10.0)
@@ -200,7 +188,7 @@ fn d2_non_admissible_reference_stays_in_the_bound_and_the_ee_is_exact() {
         c.planner().lateral_velocity(&s.reference, 20.0).abs() > 0.05,
         "the reference is sideways"
     );
-    let rows = run(&s);
+    let rows = run_scenario(&s);
     let after: Vec<_> = platform_errors(&s, &rows)
         .into_iter()
         .filter(|(t, _, _)| *t > 10.0)
@@ -245,7 +233,7 @@ fn ee_error_decays_exponentially_from_a_perturbed_start() {
         s.q0[1] -= 0.1;
         s.q0[2] += 0.2;
         s.simulation.duration = 6.0;
-        let rows = run(&s);
+        let rows = run_scenario(&s);
         let e0: Vec<f64> = (0..2).map(|i| rows[0].xi_ref[i] - rows[0].xi[i]).collect();
         let worst = rows
             .iter()
@@ -274,7 +262,7 @@ fn d2_scale_bounds_shrink_and_velocities_grow() {
         ("d2_scale_b.toml", 0.05, 0.1, 1.87, 3.75),
     ] {
         let s = scenario(file);
-        let rows = run(&s);
+        let rows = run_scenario(&s);
         let bound = eps1 * (1.0 + eps2 * eps2 / 16.0f64).sqrt();
         let dp = platform_errors(&s, &rows)
             .into_iter()

@@ -12,23 +12,10 @@ use nalgebra::DVector;
 use tandem::collision::{Obstacle, ObstacleShape};
 use tandem::control::{Controller, PinvController, PinvSettings};
 use tandem::criteria::{Criteria, Criterion, CriterionKind};
-use tandem::problem::Scenario;
 use tandem::sim::{LogRow, simulate};
 use tandem::task::Task;
 use tandem::trajectory::{OrientationPath, PositionPath, Reference, TimeLaw};
 use tandem::{Kinematics, Measure, TaskRows};
-
-fn scenario(name: &str) -> Scenario {
-    Scenario::from_file(problems_dir().join("..").join(name)).unwrap()
-}
-
-fn run(s: &Scenario) -> Vec<LogRow> {
-    let mut c = s.controller().unwrap();
-    let mut m = s.monitor().unwrap();
-    let out = simulate(c.as_mut(), &mut m, &s.q0, &s.simulation, &mut |_| {}).unwrap();
-    assert!(out.error.is_none(), "{}: {:?}", s.name, out.error);
-    out.rows
-}
 
 fn mean(rows: &[LogRow], f: impl Fn(&LogRow) -> f64) -> f64 {
     rows.iter().map(&f).sum::<f64>() / rows.len() as f64
@@ -45,7 +32,7 @@ fn max_dev(rows: &[LogRow], i: usize, target: f64) -> f64 {
 #[test]
 fn g0_error_decays_exactly_and_matches_the_prototype() {
     let s = scenario("g0_blackboard.toml");
-    let rows = run(&s);
+    let rows = run_scenario(&s);
     assert_eq!(rows.len(), 2401);
     let e0: Vec<f64> = (0..2).map(|i| rows[0].xi_ref[i] - rows[0].xi[i]).collect();
     assert!((e0[0]).abs() < 1e-12 && (e0[1] - 0.092893).abs() < 1e-6);
@@ -77,8 +64,8 @@ fn g0_error_decays_exactly_and_matches_the_prototype() {
 #[test]
 fn g1_joint_centering_halves_the_joint_excursion() {
     let (g0, g1) = (
-        run(&scenario("g0_blackboard.toml")),
-        run(&scenario("g1_joint_centering.toml")),
+        run_scenario(&scenario("g0_blackboard.toml")),
+        run_scenario(&scenario("g1_joint_centering.toml")),
     );
     let (a0, b0) = (max_dev(&g0, 3, FRAC_PI_4), max_dev(&g0, 4, FRAC_PI_2));
     let (a1, b1) = (max_dev(&g1, 3, FRAC_PI_4), max_dev(&g1, 4, FRAC_PI_2));
@@ -99,8 +86,8 @@ fn g1_joint_centering_halves_the_joint_excursion() {
 
 #[test]
 fn g2_obstacle_potential_avoids_the_disc() {
-    let base = run(&scenario("g2_no_criterion.toml"));
-    let g2 = run(&scenario("g2_obstacle.toml"));
+    let base = run_scenario(&scenario("g2_no_criterion.toml"));
+    let g2 = run_scenario(&scenario("g2_obstacle.toml"));
     let d_base = min(&base, |r| r.min_distance.unwrap());
     let d_g2 = min(&g2, |r| r.min_distance.unwrap());
     assert!(
@@ -115,8 +102,8 @@ fn g2_obstacle_potential_avoids_the_disc() {
 
 #[test]
 fn g3_whole_system_manipulability_drives_the_arm_singular() {
-    let g0 = run(&scenario("g0_blackboard.toml"));
-    let g3 = run(&scenario("g3_manipulability.toml"));
+    let g0 = run_scenario(&scenario("g0_blackboard.toml"));
+    let g3 = run_scenario(&scenario("g3_manipulability.toml"));
     let w3 = mean(&g3, |r| r.manipulability);
     assert!(
         (w3 - 1.556).abs() < 2e-3 && w3 >= 1.25 * mean(&g0, |r| r.manipulability),
@@ -129,8 +116,8 @@ fn g3_whole_system_manipulability_drives_the_arm_singular() {
 
 #[test]
 fn g3b_product_criterion_keeps_the_arm_regular() {
-    let g0 = run(&scenario("g0_blackboard.toml"));
-    let g3b = run(&scenario("g3b_manipulability_product.toml"));
+    let g0 = run_scenario(&scenario("g0_blackboard.toml"));
+    let g3b = run_scenario(&scenario("g3b_manipulability_product.toml"));
     let w = mean(&g3b, |r| r.manipulability);
     assert!(
         (w - 1.341).abs() < 2e-3 && w >= 1.15 * mean(&g0, |r| r.manipulability),
@@ -151,18 +138,7 @@ fn controller_for(
     criteria: Vec<Criterion>,
     obstacles: Vec<Obstacle>,
 ) -> PinvController {
-    let reference = Reference {
-        position: PositionPath::Line {
-            start: nalgebra::Vector3::new(0.5, 0.5, 0.8),
-            end: nalgebra::Vector3::new(1.5, -0.5, 1.0),
-            start_time: 0.0,
-            duration: 5.0,
-            time_law: TimeLaw::Quintic,
-        },
-        orientation: OrientationPath::Constant {
-            rotation: nalgebra::Matrix3::identity(),
-        },
-    };
+    let reference = line_reference();
     let task = Task::new(rows, &[2.0], 2.0).unwrap();
     PinvController::new(robot, task, reference, criteria, obstacles, PinvSettings::default()).unwrap()
 }

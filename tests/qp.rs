@@ -18,25 +18,6 @@ use tandem::task::Task;
 use tandem::trajectory::{OrientationPath, PositionPath, Reference, TimeLaw};
 use tandem::{Measure, TaskRows};
 
-fn scenario(name: &str) -> Scenario {
-    Scenario::from_file(problems_dir().join("..").join(name)).unwrap()
-}
-
-fn reference() -> Reference {
-    Reference {
-        position: PositionPath::Line {
-            start: nalgebra::Vector3::new(0.5, 0.5, 0.8),
-            end: nalgebra::Vector3::new(1.5, -0.5, 1.0),
-            start_time: 0.0,
-            duration: 5.0,
-            time_law: TimeLaw::Quintic,
-        },
-        orientation: OrientationPath::Constant {
-            rotation: nalgebra::Matrix3::identity(),
-        },
-    }
-}
-
 fn criteria(robot: &tandem::MobileManipulator, rows: TaskRows) -> Vec<Criterion> {
     let na = robot.arm().dof();
     vec![
@@ -84,7 +65,7 @@ fn t1_hard_qp_without_inequalities_is_the_pseudo_inverse_law() {
         let mut qp = QpController::new(
             &robot,
             task.clone(),
-            reference(),
+            line_reference(),
             criteria(&robot, rows),
             vec![],
             settings,
@@ -94,7 +75,7 @@ fn t1_hard_qp_without_inequalities_is_the_pseudo_inverse_law() {
         let mut pinv = PinvController::new(
             &robot,
             task,
-            reference(),
+            line_reference(),
             criteria(&robot, rows),
             vec![],
             PinvSettings::default(),
@@ -124,7 +105,7 @@ fn t2_weighted_hard_qp_is_the_weighted_pseudo_inverse() {
         let mut qp = QpController::new(
             &robot,
             task,
-            reference(),
+            line_reference(),
             criteria(&robot, rows),
             vec![],
             settings.clone(),
@@ -160,7 +141,7 @@ fn t3_soft_qp_is_damped_least_squares_on_the_residual() {
             settings.slack_weight = lambda;
             let task = Task::new(rows, &[2.0], 2.0).unwrap();
             let mut qp =
-                QpController::new(&robot, task, reference(), criteria(&robot, rows), vec![], settings).unwrap();
+                QpController::new(&robot, task, line_reference(), criteria(&robot, rows), vec![], settings).unwrap();
             let mut rng = Rng::new(83);
             for _ in 0..10 {
                 let q = random_q(&robot, &mut rng);
@@ -409,7 +390,7 @@ fn bad_qp_settings_are_rejected() {
     });
     cases.push(("dampers without obstacles", s));
     for (what, s) in cases {
-        let err = QpController::new(&robot, task.clone(), reference(), vec![], vec![], s).err();
+        let err = QpController::new(&robot, task.clone(), line_reference(), vec![], vec![], s).err();
         assert!(err.is_some(), "{what}: accepted");
     }
 }
@@ -634,7 +615,7 @@ fn steering_limits_damp_the_steering_rate() {
     let mut settings = QpSettings::for_robot(&robot);
     settings.soft_task = true;
     settings.joint_limits = Some(QpSettings::joint_damper(&robot, 0.2, 0.02, 1.0));
-    let mut qp = QpController::new(&robot, task, reference(), vec![], vec![], settings).unwrap();
+    let mut qp = QpController::new(&robot, task, line_reference(), vec![], vec![], settings).unwrap();
     let mut q = random_q(&robot, &mut Rng::new(5));
     q[3] = 0.55;
     qp.control(&q, 0.0).unwrap();

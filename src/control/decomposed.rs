@@ -11,9 +11,9 @@
 //!
 //! K_a is the task gain. Only the (2,0) unicycle platform is supported.
 
-use nalgebra::{DMatrix, Matrix6, Vector2, Vector3};
+use nalgebra::{DMatrix, Vector2, Vector3};
 
-use super::tracking::Tracking;
+use super::tracking::{Tracking, padded_gram};
 use super::transverse::{PlatformTracker, Pose2};
 use super::{Command, ControlStatus, Controller};
 use crate::collision::Obstacle;
@@ -218,14 +218,7 @@ impl DecomposedController {
         // J̄_a⁺ = J̄_aᵀ (J̄_a J̄_aᵀ)⁻¹ with the 6 × 6 padded Gram matrix; damped
         // (μ = 0.05) if singular.
         let ja = |i: usize, j: usize| self.tr.jt[(i, 2 + j)];
-        let mut gram = Matrix6::identity();
-        for a in 0..m {
-            for b in 0..=a {
-                let v: f64 = (0..na).map(|j| ja(a, j) * ja(b, j)).sum();
-                gram[(a, b)] = v;
-                gram[(b, a)] = v;
-            }
-        }
+        let mut gram = padded_gram(&self.tr.jt, 2, 2 + na, 0.0);
         let (chol, status) = match gram.cholesky() {
             Some(ch) => (ch, ControlStatus::Exact),
             None => {

@@ -14,7 +14,7 @@
 
 use nalgebra::{DMatrix, Matrix6, SymmetricEigen};
 
-use super::tracking::Tracking;
+use super::tracking::{Tracking, padded_gram};
 use super::{Command, ControlStatus, Controller};
 use crate::collision::Obstacle;
 use crate::criteria::Criterion;
@@ -120,17 +120,7 @@ impl PinvController {
 
     /// `M = J̄J̄ᵀ + μ²I` padded with the identity to 6 × 6.
     fn gram(&self, mu2: f64) -> Matrix6<f64> {
-        let m = self.tr.jt.nrows();
-        let mut g = Matrix6::identity();
-        for a in 0..m {
-            for c in 0..=a {
-                let s = self.tr.jt.row(a).dot(&self.tr.jt.row(c));
-                g[(a, c)] = s;
-                g[(c, a)] = s;
-            }
-            g[(a, a)] += mu2;
-        }
-        g
+        padded_gram(&self.tr.jt, 0, self.tr.jt.ncols(), mu2)
     }
 
     /// σ_min(J̄), or 0 when it cannot be computed (non-finite entries, no

@@ -28,7 +28,7 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use nalgebra::DMatrix;
 
-use super::tracking::Tracking;
+use super::tracking::{Tracking, padded_gram};
 use super::{Command, ControlStatus, Controller, Fallback};
 use crate::collision::Obstacle;
 use crate::criteria::Criterion;
@@ -787,15 +787,7 @@ impl QpController {
         let m = self.tr.task.dim();
         let n_eta = self.tr.grad.len();
         let mu2 = self.settings.fallback_damping.powi(2);
-        let mut gram = nalgebra::Matrix6::identity();
-        for a in 0..m {
-            for c in 0..=a {
-                let s = self.tr.jt.row(a).dot(&self.tr.jt.row(c));
-                gram[(a, c)] = s;
-                gram[(c, a)] = s;
-            }
-            gram[(a, a)] += mu2;
-        }
+        let gram = padded_gram(&self.tr.jt, 0, n_eta, mu2);
         let Some(chol) = gram.cholesky() else {
             self.cmd.u.iter_mut().for_each(|v| *v = f64::NAN);
             return;

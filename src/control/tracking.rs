@@ -3,7 +3,7 @@
 //! reference `b = ξ̇* + We`, the task Jacobian J̄ and the criterion gradient
 //! `∇_η P` (SPEC §6.1, §7.1).
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, Matrix6};
 
 use super::Diagnostics;
 use crate::collision::{CollisionWorld, Obstacle};
@@ -152,4 +152,20 @@ impl Tracking {
     pub fn criterion_gradient(&self) -> &[f64] {
         &self.grad
     }
+}
+
+/// `J Jᵀ + μ² I` over the columns `c0..c1` of J (m ≤ 6 rows), padded with the
+/// identity to 6 × 6 so that a fixed-size (allocation-free) Cholesky applies.
+pub(crate) fn padded_gram(j: &DMatrix<f64>, c0: usize, c1: usize, mu2: f64) -> Matrix6<f64> {
+    let m = j.nrows();
+    let mut g = Matrix6::identity();
+    for a in 0..m {
+        for b in 0..=a {
+            let v: f64 = (c0..c1).map(|c| j[(a, c)] * j[(b, c)]).sum();
+            g[(a, b)] = v;
+            g[(b, a)] = v;
+        }
+        g[(a, a)] += mu2;
+    }
+    g
 }

@@ -220,3 +220,35 @@ pub fn all_robots() -> Vec<MobileManipulator> {
 pub fn v3(v: &[f64]) -> Vector3<f64> {
     Vector3::new(v[0], v[1], v[2])
 }
+
+/// A shipped scenario file by name.
+pub fn scenario(name: &str) -> tandem::problem::Scenario {
+    tandem::problem::Scenario::from_file(problems_dir().join("..").join(name)).unwrap()
+}
+
+/// Runs a scenario with its own controller; the run must complete.
+pub fn run_scenario(s: &tandem::problem::Scenario) -> Vec<tandem::sim::LogRow> {
+    let mut c = s.controller().unwrap();
+    let mut m = s.monitor().unwrap();
+    let out = tandem::sim::simulate(c.as_mut(), &mut m, &s.q0, &s.simulation, &mut |_| {}).unwrap();
+    assert!(out.error.is_none(), "{}: {:?}", s.name, out.error);
+    out.rows
+}
+
+/// A 5 s quintic line from (0.5, 0.5, 0.8) to (1.5, −0.5, 1.0) with the
+/// identity orientation.
+pub fn line_reference() -> tandem::trajectory::Reference {
+    use tandem::trajectory::{OrientationPath, PositionPath, Reference, TimeLaw};
+    Reference {
+        position: PositionPath::Line {
+            start: Vector3::new(0.5, 0.5, 0.8),
+            end: Vector3::new(1.5, -0.5, 1.0),
+            start_time: 0.0,
+            duration: 5.0,
+            time_law: TimeLaw::Quintic,
+        },
+        orientation: OrientationPath::Constant {
+            rotation: nalgebra::Matrix3::identity(),
+        },
+    }
+}
