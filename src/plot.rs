@@ -182,6 +182,27 @@ fn log_ticks(a: f64, b: f64) -> Vec<f64> {
     (lo..=hi).step_by(every).map(|e| 10f64.powi(e)).collect()
 }
 
+/// The opening of an SVG with `n` stacked time panels of height `ph`, and
+/// the maker of panel i (time axis [0, t_end]).
+fn time_panels(n: usize, ph: f64, t_end: f64) -> (String, impl Fn(usize, (f64, f64), bool) -> Panel) {
+    let mut svg = String::new();
+    let _ = writeln!(
+        svg,
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"900\" height=\"{:.0}\" font-family=\"sans-serif\">",
+        40.0 + n as f64 * (ph + 70.0)
+    );
+    let mk = move |i: usize, yr: (f64, f64), log_y: bool| Panel {
+        x0: 90.0,
+        y0: 40.0 + i as f64 * (ph + 70.0),
+        w: 760.0,
+        h: ph,
+        xr: (0.0, t_end),
+        yr,
+        log_y,
+    };
+    (svg, mk)
+}
+
 /// Decade-aligned range of the positive finite values (at least one decade,
 /// within [1e−16, 1e300]).
 fn log_range(values: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
@@ -471,22 +492,7 @@ fn timeplots(scenario: &Scenario, rows: &[LogRow]) -> String {
     // Decomposition: platform error against its reference and the bound.
     let platform = platform_error(scenario, rows);
     let n_panels = 2 + usize::from(has_dist) + 2 * usize::from(platform.is_some());
-    let (pw, ph) = (760.0, 200.0);
-    let mut svg = String::new();
-    let _ = writeln!(
-        svg,
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"900\" height=\"{:.0}\" font-family=\"sans-serif\">",
-        40.0 + n_panels as f64 * (ph + 70.0)
-    );
-    let mk = |i: usize, yr: (f64, f64), log_y: bool| Panel {
-        x0: 90.0,
-        y0: 40.0 + i as f64 * (ph + 70.0),
-        w: pw,
-        h: ph,
-        xr: (0.0, t_end),
-        yr,
-        log_y,
-    };
+    let (mut svg, mk) = time_panels(n_panels, 200.0, t_end);
     // ‖e‖, log scale.
     let (lo, hi) = log_range(rows.iter().map(|r| r.error_norm));
     let p = mk(0, (lo, hi), true);
@@ -604,22 +610,7 @@ pub fn write_comparison(scenario: &Scenario, pinv: &[LogRow], qp: &[LogRow], pat
     let t_end = all().map(|r| r.t).fold(1e-9, f64::max);
     let has_dist = all().any(|r| r.min_distance.is_some());
     let n_panels = if has_dist { 2 } else { 1 };
-    let (pw, ph) = (760.0, 220.0);
-    let mut svg = String::new();
-    let _ = writeln!(
-        svg,
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"900\" height=\"{:.0}\" font-family=\"sans-serif\">",
-        40.0 + n_panels as f64 * (ph + 70.0)
-    );
-    let mk = |i: usize, yr: (f64, f64), log_y: bool| Panel {
-        x0: 90.0,
-        y0: 40.0 + i as f64 * (ph + 70.0),
-        w: pw,
-        h: ph,
-        xr: (0.0, t_end),
-        yr,
-        log_y,
-    };
+    let (mut svg, mk) = time_panels(n_panels, 220.0, t_end);
     let (lo, hi) = log_range(all().map(|r| r.error_norm));
     let p = mk(0, (lo, hi), true);
     p.axes(
