@@ -377,6 +377,9 @@ pub struct SolverSpec {
     pub equilibrate: Option<bool>,
     /// Iterative refinement of the KKT solves (default false).
     pub iterative_refinement: Option<bool>,
+    /// Skip Clarabel when the closed-form minimiser without inequalities
+    /// satisfies every row (default true; it is then the exact solution).
+    pub unconstrained_check: Option<bool>,
 }
 
 /// `[controller]`.
@@ -1020,6 +1023,9 @@ impl Scenario {
             }
             if let Some(r) = sv.iterative_refinement {
                 s.solver.iterative_refinement = r;
+            }
+            if let Some(c) = sv.unconstrained_check {
+                s.solver.unconstrained_check = c;
             }
         }
         Ok(s)

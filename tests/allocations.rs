@@ -140,18 +140,37 @@ fn pseudo_inverse_and_decomposed_control_cycles_do_not_allocate() {
 #[test]
 fn qp_control_cycle_allocations() {
     let s = tandem::problem::Scenario::from_file(problems_dir().join("..").join("qp_q2_obstacle.toml")).unwrap();
-    let mut c = s.qp_controller().unwrap();
     use tandem::control::Controller;
-    let mut q = s.q0.clone();
-    let mut next = q.clone();
-    c.control(&q, 0.0).unwrap();
-    let before = allocations();
-    for k in 0..100 {
-        let cmd = c.control(&q, k as f64 * 0.01).unwrap();
-        s.robot.integrate(&q, &cmd.u, 0.01, &mut next).unwrap();
-        q.copy_from_slice(&next);
-    }
-    let after = allocations();
+    // (allocations, cycles that called Clarabel) over the whole 24 s run.
+    let run = |check: bool| {
+        let mut settings = s.qp_settings().unwrap();
+        settings.solver.unconstrained_check = check;
+        let mut c = tandem::control::QpController::new(
+            &s.robot,
+            s.task.clone(),
+            s.reference.clone(),
+            s.criteria.clone(),
+            s.obstacles.clone(),
+            settings,
+        )
+        .unwrap();
+        let mut q = s.q0.clone();
+        let mut next = q.clone();
+        c.control(&q, 0.0).unwrap();
+        let mut called = 0;
+        let before = allocations();
+        for k in 0..2400 {
+            let cmd = c.control(&q, k as f64 * 0.01).unwrap();
+            s.robot.integrate(&q, &cmd.u, 0.01, &mut next).unwrap();
+            q.copy_from_slice(&next);
+            called += usize::from(c.clarabel_called());
+        }
+        (allocations() - before, called)
+    };
+    let (with_check, called) = run(true);
+    let (always, called_always) = run(false);
+    assert_eq!(called_always, 2400);
+    assert!(called > 0 && called < 2400, "{called} of 2400 cycles called Clarabel");
     // Clarabel's own per-solve allocations (its internal timers), measured on
     // a bare persistent solver: tandem's code must add none.
     use clarabel::algebra::CscMatrix;
@@ -180,9 +199,13 @@ fn qp_control_cycle_allocations() {
     let per_solve = (allocations() - b0) / 100;
     assert!(per_solve <= 2, "a bare Clarabel solve allocates {per_solve} times");
     assert_eq!(
-        after - before,
-        100 * per_solve,
-        "100 QP cycles (one solve each) allocated {} times; Clarabel alone {per_solve} per solve",
-        after - before
+        always,
+        2400 * per_solve,
+        "2400 QP cycles (one solve each) allocated {always} times; Clarabel alone {per_solve} per solve"
+    );
+    assert_eq!(
+        with_check,
+        called * per_solve,
+        "2400 QP cycles ({called} solves) allocated {with_check} times; Clarabel alone {per_solve} per solve"
     );
 }

@@ -47,6 +47,8 @@ fn unconstrained(robot: &tandem::MobileManipulator) -> QpSettings {
     s.solver.tol_gap_abs = 1e-10;
     s.solver.tol_gap_rel = 1e-10;
     s.solver.tol_feas = 1e-10;
+    // Always call Clarabel: the closed forms are what these tests check it against.
+    s.solver.unconstrained_check = false;
     s
 }
 
@@ -161,11 +163,36 @@ fn t3_soft_qp_is_damped_least_squares_on_the_residual() {
     }
 }
 
+/// The scenario's QP controller with the unconstrained check on or off and
+/// tolerances 1e−9 when `tight`.
+fn qp_with(s: &Scenario, check: bool, tight: bool) -> QpController {
+    let mut settings = s.qp_settings().unwrap();
+    settings.solver.unconstrained_check = check;
+    if tight {
+        for tol in [
+            &mut settings.solver.tol_gap_abs,
+            &mut settings.solver.tol_gap_rel,
+            &mut settings.solver.tol_feas,
+        ] {
+            *tol = 1e-9;
+        }
+    }
+    QpController::new(
+        &s.robot,
+        s.task.clone(),
+        s.reference.clone(),
+        s.criteria.clone(),
+        s.obstacles.clone(),
+        settings,
+    )
+    .unwrap()
+}
+
 #[test]
 fn persistent_solver_equals_a_fresh_one_over_a_trajectory() {
     use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver};
     let s = scenario("qp_q2_obstacle.toml");
-    let mut qp = s.qp_controller().unwrap();
+    let mut qp = qp_with(&s, false, false);
     let mut q = s.q0.clone();
     let mut next = q.clone();
     let mut worst: f64 = 0.0;
@@ -173,19 +200,21 @@ fn persistent_solver_equals_a_fresh_one_over_a_trajectory() {
     for k in 0..2400 {
         let t = k as f64 * 0.01;
         let u = qp.control(&q, t).unwrap().u.clone();
+        assert!(qp.clarabel_called());
         binding += qp.binding_dampers();
-        let (p, qv, a, b, cones) = qp.clarabel_problem();
+        let cp = qp.clarabel_problem();
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
             .equilibrate_enable(false)
             .build()
             .unwrap();
-        let mut fresh = DefaultSolver::new(&p, &qv, &a, &b, &cones, settings).unwrap();
+        let mut fresh = DefaultSolver::new(&cp.p, &cp.q, &cp.a, &cp.b, &cp.cones, settings).unwrap();
         fresh.solve();
         let d = u
             .iter()
             .zip(&fresh.solution.x)
-            .map(|(x, y)| (x - y).abs())
+            .zip(&cp.offset)
+            .map(|((x, y), o)| (x - (o + y)).abs())
             .fold(0.0, f64::max);
         worst = worst.max(d);
         s.robot.integrate(&q, &u, 0.01, &mut next).unwrap();
@@ -193,6 +222,146 @@ fn persistent_solver_equals_a_fresh_one_over_a_trajectory() {
     }
     assert!(worst <= 1e-7, "persistent vs fresh: {worst:e}");
     assert!(binding > 0, "the trajectory must exercise binding damper rows");
+}
+
+/// SPEC §7.4's soft QP built independently: x = (u, δ), P = blockdiag(Q, λI),
+/// A = [[J̄ 0 I], [G 0 0]], cones [Zero(m), Nonnegative(n_in)].
+fn spec_soft_qp(qp: &QpController, tol: f64) -> (Vec<f64>, clarabel::solver::SolverStatus) {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
+    let tr = qp.tracking();
+    let j = tr.task_jacobian();
+    let (g, h) = qp.inequalities();
+    let (m, n_eta, n_u) = (j.nrows(), j.ncols(), g.ncols());
+    let n_x = n_u + m;
+    let mut a = DMatrix::zeros(m + h.len(), n_x);
+    a.view_mut((0, 0), (m, n_eta)).copy_from(j);
+    a.view_mut((0, n_u), (m, m)).fill_with_identity();
+    a.view_mut((m, 0), (h.len(), n_u)).copy_from(&g);
+    let rows: Vec<Vec<f64>> = a.row_iter().map(|r| r.iter().copied().collect()).collect();
+    let a = CscMatrix::from(&rows);
+    let mut pdiag = qp.settings().weights.clone();
+    pdiag.extend(vec![qp.settings().slack_weight; m]);
+    let p = CscMatrix::new(n_x, n_x, (0..=n_x).collect(), (0..n_x).collect(), pdiag);
+    let mut q = vec![0.0; n_x];
+    q[..n_eta].copy_from_slice(tr.criterion_gradient());
+    let mut b = tr.velocity_reference().to_vec();
+    b.extend(&h);
+    let mut cones = vec![SupportedConeT::ZeroConeT(m)];
+    if !h.is_empty() {
+        cones.push(SupportedConeT::NonnegativeConeT(h.len()));
+    }
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .tol_gap_abs(tol)
+        .tol_gap_rel(tol)
+        .tol_feas(tol)
+        .build()
+        .unwrap();
+    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).unwrap();
+    solver.solve();
+    (solver.solution.x[..n_u].to_vec(), solver.solution.status)
+}
+
+#[test]
+fn condensed_soft_qp_equals_the_spec_slack_form_with_binding_rows() {
+    // The controller solves the soft QP with δ eliminated and shifted by the
+    // closed form u₀; the SPEC §7.4 form with explicit slack columns must give
+    // the same u at states where inequality rows bind.
+    for file in [
+        "qp_q2_obstacle.toml",
+        "qp_q3_manipulability.toml",
+        "s1_whiteboard_qp.toml",
+    ] {
+        let s = scenario(file);
+        let mut settings = s.qp_settings().unwrap();
+        assert!(settings.soft_task);
+        for tol in [
+            &mut settings.solver.tol_gap_abs,
+            &mut settings.solver.tol_gap_rel,
+            &mut settings.solver.tol_feas,
+        ] {
+            *tol = 1e-10;
+        }
+        settings.solver.unconstrained_check = false;
+        let mut qp = QpController::new(
+            &s.robot,
+            s.task.clone(),
+            s.reference.clone(),
+            s.criteria.clone(),
+            s.obstacles.clone(),
+            settings,
+        )
+        .unwrap();
+        let mut q = s.q0.clone();
+        let mut next = q.clone();
+        let (mut worst, mut compared, mut binding): (f64, usize, usize) = (0.0, 0, 0);
+        let steps = (s.simulation.duration / s.simulation.dt) as usize;
+        for k in 0..steps {
+            let t = k as f64 * s.simulation.dt;
+            let cmd = qp.control(&q, t).unwrap().clone();
+            if k % 10 == 0 && cmd.status == ControlStatus::Solved {
+                let (u, status) = spec_soft_qp(&qp, 1e-10);
+                assert_eq!(status, clarabel::solver::SolverStatus::Solved);
+                let d = u.iter().zip(&cmd.u).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                worst = worst.max(d);
+                compared += 1;
+                binding += usize::from(qp.max_violation() > -1e-6);
+            }
+            s.robot.integrate(&q, &cmd.u, s.simulation.dt, &mut next).unwrap();
+            q.copy_from_slice(&next);
+        }
+        assert!(compared > 10, "{file}: {compared} comparisons");
+        assert!(binding > 0, "{file}: no comparison with a binding row");
+        assert!(worst <= 1e-6, "{file}: condensed vs slack form {worst:e}");
+    }
+}
+
+#[test]
+fn unconstrained_check_changes_nothing_but_skips_clarabel() {
+    // With the check on, cycles whose closed-form minimiser is feasible skip
+    // Clarabel; the commands must equal those of a controller that always
+    // calls Clarabel.
+    for file in [
+        "qp_q2_obstacle.toml",
+        "qp_q0_equivalence.toml",
+        "s2_omni_circle_qp.toml",
+    ] {
+        let s = scenario(file);
+        assert!(s.qp_settings().unwrap().solver.unconstrained_check);
+        // Tight tolerances: Clarabel's default 1e−8 stopping test leaves ~1e−6
+        // in u, while the closed form is exact.
+        let mut with_check = qp_with(&s, true, true);
+        let mut always = qp_with(&s, false, true);
+        let mut q = s.q0.clone();
+        let mut next = q.clone();
+        let (mut worst, mut skipped, mut called): (f64, usize, usize) = (0.0, 0, 0);
+        let steps = (s.simulation.duration / s.simulation.dt) as usize;
+        for k in 0..steps {
+            let t = k as f64 * s.simulation.dt;
+            let a = with_check.control(&q, t).unwrap().clone();
+            let b = always.control(&q, t).unwrap();
+            assert_eq!(a.status, b.status, "{file} step {k}");
+            if with_check.clarabel_called() {
+                called += 1;
+            } else {
+                skipped += 1;
+                assert_eq!(with_check.iterations(), 0);
+            }
+            let d = a.u.iter().zip(&b.u).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+            worst = worst.max(d);
+            s.robot.integrate(&q, &a.u, s.simulation.dt, &mut next).unwrap();
+            q.copy_from_slice(&next);
+        }
+        assert!(skipped > 0, "{file}: the check never applied");
+        assert!(
+            worst <= 1e-7,
+            "{file}: check on vs off {worst:e} ({skipped} skipped, {called} solved)"
+        );
+        if file == "qp_q2_obstacle.toml" {
+            assert!(called > 0, "{file}: the dampers must bind in some cycles");
+        }
+    }
 }
 
 fn run(s: &Scenario) -> (Vec<LogRow>, usize, usize, f64) {

@@ -1,8 +1,8 @@
 //! The tracking law recast as a QP, solved each cycle by one persistent
 //! Clarabel solver (SPEC §7).
 //!
-//! Decision variable `x = (u, δ)`, `u = (η, ζ)` (ζ: steering rates, when the
-//! platform steers), δ ∈ R^m the task slack (soft variant only):
+//! Decision variable `u = (η, ζ)` (ζ: steering rates, when the platform
+//! steers), with the task slack δ ∈ R^m in the soft variant:
 //!
 //! ```text
 //!  minimise   ½ uᵀ Q u + cᵀ η + ½ λ_δ ‖δ‖²          Q = diag(weights), c = ∇_η P (criteria)
@@ -11,12 +11,34 @@
 //!                                                   steering dampers, obstacle dampers
 //! ```
 //!
-//! Clarabel form (SPEC §7.4): `P = blockdiag(Q, λ_δ I)` (upper triangle, here
-//! diagonal), `A = [[J̄ 0 I], [G 0]]`, cones `[Zero(m), Nonnegative(n_in)]`.
-//! The sparsity pattern is fixed at construction: every inequality row is
+//! Clarabel forms (`min ½xᵀPx + qᵀx, Ax + s = b, s ∈ K`):
+//!
+//! * **hard**: `x = u`, `P = Q` (diagonal), `q = (c, 0)`, `A = [J̄ 0; G]`,
+//!   `b = (b, h)`, cones `[Zero(m), Nonnegative(n_in)]` (SPEC §7.4 without δ).
+//! * **soft**, condensed: δ = b − J̄η is eliminated, which turns the cost into
+//!   `½ uᵀ(Q + λ_δ J̄ᵀJ̄)u + (c − λ_δ J̄ᵀb)ᵀη + const`. Its unconstrained
+//!   minimiser is the closed form of T3 (weighted),
+//!   `u₀ = (η₀, 0)`, `η₀ = g + Q⁻¹J̄ᵀ(J̄Q⁻¹J̄ᵀ + λ_δ⁻¹I)⁻¹(b − J̄g)`, `g = −Q⁻¹c`,
+//!   and Clarabel solves for the step `x = u − u₀`: `P = Q + λ_δ J̄ᵀJ̄` (upper
+//!   triangle, dense over η), `q = 0`, `A = G`, `b = h − G u₀`, cones
+//!   `[Nonnegative(n_in)]`. This is the QP of SPEC §7.4 with δ substituted:
+//!   the same minimiser, m fewer variables and m fewer equality rows, and a
+//!   cost that is 0 when no inequality binds, so that Clarabel's relative gap
+//!   test is not diluted by the constant `½λ_δ‖b − J̄η₀‖²`-sized offset the
+//!   unshifted condensed cost would carry.
+//!
+//! The sparsity patterns are fixed at construction: every inequality row is
 //! always present; an inactive damper row is all (structural) zeros with
-//! `h = 1`. Each cycle overwrites the values with `update_A/q/b` and solves;
-//! presolve is off and structural zeros are kept so that updates stay valid.
+//! `h = 1`. Each cycle overwrites the values with `update_P/A/q/b` and
+//! solves; presolve is off and structural zeros are kept so that updates stay
+//! valid.
+//!
+//! Unconstrained check (on by default, [`SolverSettings::unconstrained_check`]):
+//! before calling Clarabel the closed-form minimiser without inequalities
+//! (T2 for the hard task, T3 for the soft one) is evaluated; when it satisfies
+//! every inequality row it is the QP's solution (the KKT conditions hold with
+//! zero multipliers) and Clarabel is not called that cycle
+//! ([`QpController::iterations`] is then 0).
 //!
 //! Status and fallback: `Solved`; `AlmostSolved` when the returned u satisfies
 //! every row to 1e−6; otherwise the soft-task QP (when the primary one is
@@ -26,9 +48,9 @@
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, Matrix6, Vector6};
 
-use super::tracking::{Tracking, padded_gram};
+use super::tracking::Tracking;
 use super::{Command, ControlStatus, Controller, Fallback};
 use crate::collision::Obstacle;
 use crate::criteria::Criterion;
@@ -59,6 +81,11 @@ pub struct SolverSettings {
     /// Iterative refinement of the KKT solves (Clarabel default: on). Off
     /// roughly halves the solve time; the equivalence tests hold either way.
     pub iterative_refinement: bool,
+    /// Skip Clarabel in cycles where the closed-form minimiser without
+    /// inequalities already satisfies every inequality row (it is then the
+    /// exact QP solution; see the module docs). Default on; off forces a
+    /// Clarabel solve every cycle.
+    pub unconstrained_check: bool,
 }
 
 impl Default for SolverSettings {
@@ -71,6 +98,7 @@ impl Default for SolverSettings {
             time_limit: f64::INFINITY,
             equilibrate: false,
             iterative_refinement: false,
+            unconstrained_check: true,
         }
     }
 }
@@ -305,10 +333,15 @@ enum Row {
     Obstacle { slot: usize },
 }
 
-/// One Clarabel problem with its fixed pattern.
+/// One Clarabel problem with its fixed pattern (see the module docs for the
+/// two forms).
 struct Problem {
-    n_x: usize,
+    /// Condensed soft form (x = u − u₀) rather than the hard form (x = u).
     soft: bool,
+    /// Upper-triangular entries of P, column-major: (row, column).
+    p_entries: Vec<(usize, usize)>,
+    p_val: Vec<f64>,
+    /// Per nonzero of A: its index in the row-major `[J̄; G]` buffer.
     dense_index: Vec<usize>,
     nzval: Vec<f64>,
     q: Vec<f64>,
@@ -319,10 +352,29 @@ struct Problem {
 impl std::fmt::Debug for Problem {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Problem")
-            .field("n_x", &self.n_x)
             .field("soft", &self.soft)
+            .field("p_nnz", &self.p_entries.len())
+            .field("a_nnz", &self.dense_index.len())
             .finish()
     }
+}
+
+/// One QP in Clarabel's standard form, as solved in a cycle (built by
+/// [`QpController::clarabel_problem`] for independent checks).
+#[derive(Debug, Clone)]
+pub struct ClarabelProblem {
+    /// P (upper triangle).
+    pub p: CscMatrix<f64>,
+    /// q.
+    pub q: Vec<f64>,
+    /// A.
+    pub a: CscMatrix<f64>,
+    /// b.
+    pub b: Vec<f64>,
+    /// Cones, in row order.
+    pub cones: Vec<SupportedConeT<f64>>,
+    /// u = offset + x: zero for the hard form, u₀ for the condensed soft form.
+    pub offset: Vec<f64>,
 }
 
 fn status_name(s: SolverStatus) -> &'static str {
@@ -352,8 +404,12 @@ pub struct QpController {
     /// G (n_in × ΔM, row-major) and h of the last cycle.
     g: Vec<f64>,
     h: Vec<f64>,
-    /// Dense A (row-major over the largest problem's columns).
+    /// `[J̄ 0; G]`, row-major (m + n_in) × ΔM: the values of both forms' A.
     a_dense: Vec<f64>,
+    /// Closed-form minimiser without inequalities (see the module docs).
+    u0: Vec<f64>,
+    /// Clarabel was called in the last cycle.
+    clarabel_called: bool,
     primary: Problem,
     soft: Option<Problem>,
     u_prev: Vec<f64>,
@@ -435,43 +491,61 @@ impl QpController {
         }
         let n_in = rows.len();
         let build = |soft: bool| -> Result<Problem> {
-            let n_x = n_u + if soft { m } else { 0 };
-            let n_rows = m + n_in;
-            let width = n_u + m;
+            // Hard: A = [J̄ 0; G] over x = u. Soft (condensed): A = G.
+            let first_row = if soft { m } else { 0 };
+            let n_rows = m + n_in - first_row;
             let mut colptr = vec![0usize];
             let mut rowval = Vec::new();
             let mut dense_index = Vec::new();
-            for c in 0..n_x {
-                for r in 0..n_rows {
-                    let present = if c < n_u {
-                        if r < m {
-                            c < n_eta
-                        } else {
-                            match rows[r - m] {
-                                Row::Box { i, .. } => i == c,
-                                Row::Wheel { .. } => c < dm,
-                                Row::Obstacle { .. } => c < n_eta,
-                            }
-                        }
+            for c in 0..n_u {
+                for r in first_row..m + n_in {
+                    let present = if r < m {
+                        c < n_eta
                     } else {
-                        r == c - n_u
+                        match rows[r - m] {
+                            Row::Box { i, .. } => i == c,
+                            Row::Wheel { .. } => c < dm,
+                            Row::Obstacle { .. } => c < n_eta,
+                        }
                     };
                     if present {
-                        rowval.push(r);
-                        dense_index.push(r * width + c);
+                        rowval.push(r - first_row);
+                        dense_index.push(r * n_u + c);
                     }
                 }
                 colptr.push(rowval.len());
             }
             let nnz = rowval.len();
             // Initial values: ones in the pattern (never solved as such).
-            let a = CscMatrix::new(n_rows, n_x, colptr, rowval, vec![1.0; nnz]);
-            let mut pdiag: Vec<f64> = settings.weights.clone();
-            pdiag.extend(std::iter::repeat_n(settings.slack_weight, n_x - n_u));
-            let p = CscMatrix::new(n_x, n_x, (0..=n_x).collect(), (0..n_x).collect(), pdiag);
-            let q = vec![0.0; n_x];
+            let a = CscMatrix::new(n_rows, n_u, colptr, rowval, vec![1.0; nnz]);
+            // P: diagonal Q (hard), or dense upper triangle over η (soft).
+            let mut p_entries = Vec::new();
+            let mut p_colptr = vec![0usize];
+            for c in 0..n_u {
+                for r in 0..=c {
+                    if r == c || (soft && c < n_eta) {
+                        p_entries.push((r, c));
+                    }
+                }
+                p_colptr.push(p_entries.len());
+            }
+            let p_val: Vec<f64> = p_entries
+                .iter()
+                .map(|&(r, c)| if r == c { settings.weights[c] } else { 0.0 })
+                .collect();
+            let p = CscMatrix::new(
+                n_u,
+                n_u,
+                p_colptr,
+                p_entries.iter().map(|e| e.0).collect(),
+                p_val.clone(),
+            );
+            let q = vec![0.0; n_u];
             let b = vec![1.0; n_rows];
-            let mut cones = vec![SupportedConeT::ZeroConeT(m)];
+            let mut cones = Vec::new();
+            if !soft {
+                cones.push(SupportedConeT::ZeroConeT(m));
+            }
             if n_in > 0 {
                 cones.push(SupportedConeT::NonnegativeConeT(n_in));
             }
@@ -489,11 +563,16 @@ impl QpController {
                 .iterative_refinement_enable(s.iterative_refinement)
                 .build()
                 .map_err(|e| Error::param("controller.solver", e.to_string()))?;
-            let solver = DefaultSolver::new(&p, &q, &a, &b, &cones, cl)
+            let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, cl)
                 .map_err(|e| Error::param("controller.solver", format!("Clarabel setup failed: {e}")))?;
+            // One solve of the placeholder data at construction: Clarabel's
+            // first solve allocates its timer tables, which must not happen
+            // inside a control cycle.
+            solver.solve();
             Ok(Problem {
-                n_x,
                 soft,
+                p_entries,
+                p_val,
                 dense_index,
                 nzval: vec![0.0; nnz],
                 q,
@@ -508,7 +587,9 @@ impl QpController {
             cmd: Command::zeros(robot, 0),
             g: vec![0.0; n_in * n_u],
             h: vec![0.0; n_in],
-            a_dense: vec![0.0; (m + n_in) * (n_u + m)],
+            a_dense: vec![0.0; (m + n_in) * n_u],
+            u0: vec![0.0; n_u],
+            clarabel_called: false,
             rows,
             primary,
             soft,
@@ -574,43 +655,58 @@ impl QpController {
         self.binding_dampers
     }
 
-    /// The data of the primary problem at the last cycle in Clarabel form:
-    /// `(P, q, A, b, cones)` — for building an independent solver (tests,
-    /// debugging). Allocates.
-    #[allow(clippy::type_complexity)]
-    pub fn clarabel_problem(
-        &self,
-    ) -> (
-        CscMatrix<f64>,
-        Vec<f64>,
-        CscMatrix<f64>,
-        Vec<f64>,
-        Vec<SupportedConeT<f64>>,
-    ) {
+    /// The primary problem of the last cycle in Clarabel form, for building
+    /// an independent solver (tests, debugging): solving it gives
+    /// `u = offset + x`. Allocates.
+    pub fn clarabel_problem(&self) -> ClarabelProblem {
         let p = &self.primary;
-        let m = self.tr.task.dim();
         let n_u = self.u_prev.len();
-        let n_rows = m + self.rows.len();
-        let width = n_u + m;
+        let first_row = if p.soft { self.tr.task.dim() } else { 0 };
+        let n_rows = self.tr.task.dim() + self.rows.len() - first_row;
         let mut colptr = vec![0usize];
         let mut rowval = vec![];
         let mut k = 0;
-        for _c in 0..p.n_x {
-            while k < p.dense_index.len() && (p.dense_index[k] % width) == _c {
-                rowval.push(p.dense_index[k] / width);
+        for c in 0..n_u {
+            while k < p.dense_index.len() && (p.dense_index[k] % n_u) == c {
+                rowval.push(p.dense_index[k] / n_u - first_row);
                 k += 1;
             }
             colptr.push(rowval.len());
         }
-        let a = CscMatrix::new(n_rows, p.n_x, colptr, rowval, p.nzval.clone());
-        let mut pdiag = self.settings.weights.clone();
-        pdiag.extend(std::iter::repeat_n(self.settings.slack_weight, p.n_x - n_u));
-        let pm = CscMatrix::new(p.n_x, p.n_x, (0..=p.n_x).collect(), (0..p.n_x).collect(), pdiag);
-        let mut cones = vec![SupportedConeT::ZeroConeT(m)];
+        let a = CscMatrix::new(n_rows, n_u, colptr, rowval, p.nzval.clone());
+        let mut p_colptr = vec![0usize];
+        for c in 0..n_u {
+            p_colptr.push(p_colptr[c] + p.p_entries.iter().filter(|e| e.1 == c).count());
+        }
+        let pm = CscMatrix::new(
+            n_u,
+            n_u,
+            p_colptr,
+            p.p_entries.iter().map(|e| e.0).collect(),
+            p.p_val.clone(),
+        );
+        let mut cones = vec![];
+        if !p.soft {
+            cones.push(SupportedConeT::ZeroConeT(self.tr.task.dim()));
+        }
         if !self.rows.is_empty() {
             cones.push(SupportedConeT::NonnegativeConeT(self.rows.len()));
         }
-        (pm, p.q.clone(), a, p.b.clone(), cones)
+        let offset = if p.soft { self.u0.clone() } else { vec![0.0; n_u] };
+        ClarabelProblem {
+            p: pm,
+            q: p.q.clone(),
+            a,
+            b: p.b.clone(),
+            cones,
+            offset,
+        }
+    }
+
+    /// Whether Clarabel was called in the last cycle (false when the
+    /// unconstrained check found the closed-form minimiser feasible).
+    pub fn clarabel_called(&self) -> bool {
+        self.clarabel_called
     }
 
     fn fill_inequalities(&mut self) {
@@ -711,24 +807,87 @@ impl QpController {
         }
     }
 
-    /// Writes A, q, b of a problem from J̄, G, h, c and solves it.
+    /// `u = (η, 0)`, `η = g + Q⁻¹J̄ᵀ(J̄Q⁻¹J̄ᵀ + μ²I)⁻¹(b − J̄g)`, `g = −Q⁻¹c`:
+    /// the minimiser of the QP without inequalities for the soft task
+    /// (μ² = 1/λ_δ, T3), the hard task (μ = 0, T2), or the damped fallback.
+    /// Written into `self.u0`; false when the Gram matrix is not positive
+    /// definite or the result is not finite.
+    fn closed_form(&mut self, mu2: f64) -> bool {
+        let m = self.tr.task.dim();
+        let n_eta = self.tr.grad.len();
+        let w = &self.settings.weights;
+        let jt = &self.tr.jt;
+        let mut gram = Matrix6::identity();
+        for a in 0..m {
+            for b in 0..=a {
+                let v: f64 = (0..n_eta).map(|c| jt[(a, c)] * jt[(b, c)] / w[c]).sum();
+                gram[(a, b)] = v;
+                gram[(b, a)] = v;
+            }
+            gram[(a, a)] += mu2;
+        }
+        let Some(chol) = gram.cholesky() else {
+            return false;
+        };
+        let g = |c: usize| -self.tr.grad[c] / w[c];
+        let mut y = Vector6::zeros();
+        for i in 0..m {
+            let jg: f64 = (0..n_eta).map(|c| jt[(i, c)] * g(c)).sum();
+            y[i] = self.tr.b[i] - jg;
+        }
+        chol.solve_mut(&mut y);
+        for c in 0..n_eta {
+            let jy: f64 = (0..m).map(|i| jt[(i, c)] * y[i]).sum();
+            self.u0[c] = g(c) + jy / w[c];
+        }
+        self.u0[n_eta..].iter_mut().for_each(|z| *z = 0.0);
+        self.u0.iter().all(|v| v.is_finite())
+    }
+
+    /// The closed-form minimiser without inequalities of the hard (T2) or
+    /// soft (T3) task into `self.u0`; false when it does not exist (hard task
+    /// with a rank-deficient J̄: the Gram matrix is singular or the task
+    /// equation is not met to 1e−9 relative).
+    fn unconstrained(&mut self, soft: bool) -> bool {
+        if soft {
+            return self.closed_form(1.0 / self.settings.slack_weight);
+        }
+        if !self.closed_form(0.0) {
+            return false;
+        }
+        let n_eta = self.tr.grad.len();
+        let scale = 1.0 + self.tr.b.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+        (0..self.tr.task.dim()).all(|i| {
+            let r: f64 = (0..n_eta).map(|c| self.tr.jt[(i, c)] * self.u0[c]).sum::<f64>() - self.tr.b[i];
+            r.abs() <= 1e-9 * scale
+        })
+    }
+
+    /// `max_r (G_r u − h_r)` (−∞ without rows).
+    fn row_violation(&self, u: &[f64]) -> f64 {
+        let n_u = u.len();
+        (0..self.rows.len())
+            .map(|r| {
+                let g = &self.g[r * n_u..(r + 1) * n_u];
+                g.iter().zip(u).map(|(a, b)| a * b).sum::<f64>() - self.h[r]
+            })
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// Writes P, A, q, b of a problem from J̄, G, h, c (and u₀ for the soft
+    /// form, which `self.u0` must hold) and solves it.
     fn solve(&mut self, soft: bool) -> SolverStatus {
         let m = self.tr.task.dim();
         let n_u = self.u_prev.len();
         let n_eta = self.tr.grad.len();
-        let width = n_u + m;
         let n_in = self.rows.len();
-        // Dense A: [J̄ 0 I; G 0 0].
+        self.clarabel_called = true;
         for i in 0..m {
             for c in 0..n_eta {
-                self.a_dense[i * width + c] = self.tr.jt[(i, c)];
+                self.a_dense[i * n_u + c] = self.tr.jt[(i, c)];
             }
-            self.a_dense[i * width + n_u + i] = 1.0;
         }
-        for r in 0..n_in {
-            let dst = &mut self.a_dense[(m + r) * width..(m + r) * width + n_u];
-            dst.copy_from_slice(&self.g[r * n_u..(r + 1) * n_u]);
-        }
+        self.a_dense[m * n_u..(m + n_in) * n_u].copy_from_slice(&self.g);
         let problem = if soft && !self.primary.soft {
             self.soft.as_mut().expect("a hard primary problem has a soft fallback")
         } else {
@@ -737,11 +896,28 @@ impl QpController {
         for (v, &k) in problem.nzval.iter_mut().zip(&problem.dense_index) {
             *v = self.a_dense[k];
         }
-        problem.q.iter_mut().for_each(|v| *v = 0.0);
-        problem.q[..n_eta].copy_from_slice(&self.tr.grad);
-        problem.b[..m].copy_from_slice(&self.tr.b);
-        problem.b[m..].copy_from_slice(&self.h);
-        let ok = problem.solver.update_A(&problem.nzval).is_ok()
+        if problem.soft {
+            let lambda = self.settings.slack_weight;
+            let jt = &self.tr.jt;
+            for (v, &(r, c)) in problem.p_val.iter_mut().zip(&problem.p_entries) {
+                let mut x = if r == c { self.settings.weights[c] } else { 0.0 };
+                if c < n_eta {
+                    x += lambda * (0..m).map(|i| jt[(i, r)] * jt[(i, c)]).sum::<f64>();
+                }
+                *v = x;
+            }
+            for (r, b) in problem.b.iter_mut().enumerate() {
+                let g = &self.g[r * n_u..(r + 1) * n_u];
+                *b = self.h[r] - g.iter().zip(&self.u0).map(|(a, u)| a * u).sum::<f64>();
+            }
+        } else {
+            problem.q.iter_mut().for_each(|v| *v = 0.0);
+            problem.q[..n_eta].copy_from_slice(&self.tr.grad);
+            problem.b[..m].copy_from_slice(&self.tr.b);
+            problem.b[m..].copy_from_slice(&self.h);
+        }
+        let ok = (!problem.soft || problem.solver.update_P(&problem.p_val).is_ok())
+            && problem.solver.update_A(&problem.nzval).is_ok()
             && problem.solver.update_q(&problem.q).is_ok()
             && problem.solver.update_b(&problem.b).is_ok();
         if !ok {
@@ -749,7 +925,14 @@ impl QpController {
         }
         problem.solver.solve();
         let status = problem.solver.solution.status;
-        self.cmd.u.copy_from_slice(&problem.solver.solution.x[..n_u]);
+        let x = &problem.solver.solution.x[..n_u];
+        if problem.soft {
+            for ((u, x), u0) in self.cmd.u.iter_mut().zip(x).zip(&self.u0) {
+                *u = u0 + x;
+            }
+        } else {
+            self.cmd.u.copy_from_slice(x);
+        }
         self.iterations = problem.solver.solution.iterations;
         status
     }
@@ -757,19 +940,21 @@ impl QpController {
     /// `max_r (G_r u − h_r)` for the current command, and the binding count.
     fn check_rows(&mut self) -> f64 {
         let n_u = self.u_prev.len();
-        let mut worst = f64::NEG_INFINITY;
         self.binding_dampers = 0;
         for (r, row) in self.rows.iter().enumerate() {
             let g = &self.g[r * n_u..(r + 1) * n_u];
             let lhs: f64 = g.iter().zip(&self.cmd.u).map(|(a, b)| a * b).sum();
             let viol = lhs - self.h[r];
-            worst = worst.max(viol);
             let damper = matches!(row, Row::Box { .. } | Row::Obstacle { .. }) && self.damper_tight[r];
             if damper && g.iter().any(|v| *v != 0.0) && viol.abs() <= ROW_TOLERANCE {
                 self.binding_dampers += 1;
             }
         }
-        if self.rows.is_empty() { 0.0 } else { worst }
+        if self.rows.is_empty() {
+            0.0
+        } else {
+            self.row_violation(&self.cmd.u)
+        }
     }
 
     fn accept(&mut self, status: SolverStatus) -> bool {
@@ -781,32 +966,15 @@ impl QpController {
         }
     }
 
-    /// Damped pseudo-inverse without inequalities, `η = g + J̄ᵀ(J̄J̄ᵀ + μ²I)⁻¹(b − J̄g)`,
-    /// `g = −Q⁻¹c`, scaled uniformly into the velocity box; ζ = 0.
+    /// Damped pseudo-inverse without inequalities,
+    /// `η = g + Q⁻¹J̄ᵀ(J̄Q⁻¹J̄ᵀ + μ²I)⁻¹(b − J̄g)`, `g = −Q⁻¹c`, scaled
+    /// uniformly into the velocity box; ζ = 0. NaN when it does not exist.
     fn damped_fallback(&mut self) {
-        let m = self.tr.task.dim();
-        let n_eta = self.tr.grad.len();
-        let mu2 = self.settings.fallback_damping.powi(2);
-        let gram = padded_gram(&self.tr.jt, 0, n_eta, mu2);
-        let Some(chol) = gram.cholesky() else {
+        if !self.closed_form(self.settings.fallback_damping.powi(2)) {
             self.cmd.u.iter_mut().for_each(|v| *v = f64::NAN);
             return;
-        };
-        let g = |c: usize, s: &Self| -s.tr.grad[c] / s.settings.weights[c];
-        let mut y = nalgebra::Vector6::zeros();
-        for i in 0..m {
-            let jg: f64 = (0..n_eta).map(|c| self.tr.jt[(i, c)] * g(c, self)).sum();
-            y[i] = self.tr.b[i] - jg;
         }
-        chol.solve_mut(&mut y);
-        for c in 0..n_eta {
-            let mut v = g(c, self);
-            for i in 0..m {
-                v += self.tr.jt[(i, c)] * y[i];
-            }
-            self.cmd.u[c] = v;
-        }
-        self.cmd.u[n_eta..].iter_mut().for_each(|z| *z = 0.0);
+        self.cmd.u.copy_from_slice(&self.u0);
         let mut scale: f64 = 1.0;
         for (i, u) in self.cmd.u.iter().enumerate() {
             let (lo, hi) = (self.settings.velocity.lower[i], self.settings.velocity.upper[i]);
@@ -822,9 +990,34 @@ impl QpController {
     fn cycle(&mut self, q: &[f64], t: f64) -> Result<()> {
         let p = self.tr.evaluate(q, t)?;
         self.fill_inequalities();
+        self.clarabel_called = false;
 
-        let first = self.solve(self.settings.soft_task);
-        let status = if self.accept(first) {
+        let soft = self.settings.soft_task;
+        let have_u0 = self.unconstrained(soft);
+        let status = if have_u0 && self.settings.solver.unconstrained_check && self.row_violation(&self.u0) <= 0.0 {
+            self.cmd.u.copy_from_slice(&self.u0);
+            self.iterations = 0;
+            ControlStatus::Solved
+        } else {
+            // The soft closed form exists unless the data are not finite.
+            let first = if have_u0 || !soft {
+                self.solve(soft)
+            } else {
+                SolverStatus::NumericalError
+            };
+            self.first_status(first)
+        };
+        self.max_violation = self.check_rows();
+        self.u_prev.copy_from_slice(&self.cmd.u);
+        self.cmd.status = status;
+        self.cmd.diagnostics = self.tr.diagnostics(p);
+        Ok(())
+    }
+
+    /// The cycle's status after the primary solve returned `first`, running
+    /// the fallbacks when it is not accepted.
+    fn first_status(&mut self, first: SolverStatus) -> ControlStatus {
+        if self.accept(first) {
             if first == SolverStatus::Solved {
                 ControlStatus::Solved
             } else {
@@ -832,7 +1025,7 @@ impl QpController {
             }
         } else {
             let reason = status_name(first);
-            let soft_ok = if self.soft.is_some() {
+            let soft_ok = if self.soft.is_some() && self.unconstrained(true) {
                 let s = self.solve(true);
                 self.accept(s)
             } else {
@@ -858,12 +1051,7 @@ impl QpController {
                     }
                 }
             }
-        };
-        self.max_violation = self.check_rows();
-        self.u_prev.copy_from_slice(&self.cmd.u);
-        self.cmd.status = status;
-        self.cmd.diagnostics = self.tr.diagnostics(p);
-        Ok(())
+        }
     }
 }
 
