@@ -1,11 +1,14 @@
-//! One full control cycle (kinematics, distances, assembly, solve) of the QP
-//! and of the pseudo-inverse law, for pmm2r and frankie with 0, 5, 10 and 20
-//! obstacles. Run with `cargo bench --bench control_cycle`.
+//! One full control cycle (kinematics, distances, assembly, solve) of the
+//! pseudo-inverse law, of the QP, and of the QP with Clarabel called every
+//! cycle (`qp_every_cycle`: unconstrained check off), for pmm2r and frankie
+//! with 0, 5, 10 and 20 obstacles, on the tracking state set; Frankie with 10
+//! obstacles also on the saturated set (see `tandem::benchmark`). Run with
+//! `cargo bench --bench control_cycle`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use tandem::MobileManipulator;
-use tandem::benchmark::cycle_bench;
+use tandem::benchmark::{StateSet, cycle_bench};
 use tandem::control::Controller;
 
 fn robot(name: &str) -> MobileManipulator {
@@ -13,24 +16,39 @@ fn robot(name: &str) -> MobileManipulator {
 }
 
 fn control_cycle(c: &mut Criterion) {
+    let mut cases = vec![];
     for name in ["pmm2r", "frankie"] {
-        let r = robot(name);
         for n in [0usize, 5, 10, 20] {
-            let mut b = cycle_bench(&r, n, 64, 42).unwrap();
-            let mut k = 0;
-            c.bench_function(&format!("{name}/pinv/{n}_obstacles"), |bench| {
-                bench.iter(|| {
-                    k = (k + 1) % b.states.len();
-                    black_box(b.pinv.control(black_box(&b.states[k]), 0.0).unwrap().u[0])
-                })
-            });
-            c.bench_function(&format!("{name}/qp/{n}_obstacles"), |bench| {
-                bench.iter(|| {
-                    k = (k + 1) % b.states.len();
-                    black_box(b.qp.control(black_box(&b.states[k]), 0.0).unwrap().u[0])
-                })
-            });
+            cases.push((name, n, StateSet::Tracking));
         }
+    }
+    cases.push(("frankie", 10, StateSet::Saturated));
+    for (name, n, set) in cases {
+        let r = robot(name);
+        let mut b = cycle_bench(&r, n, 64, 42, set).unwrap();
+        let suffix = format!(
+            "{n}_obstacles{}",
+            if set == StateSet::Saturated { "_saturated" } else { "" }
+        );
+        let mut k = 0;
+        c.bench_function(&format!("{name}/pinv/{suffix}"), |bench| {
+            bench.iter(|| {
+                k = (k + 1) % b.states.len();
+                black_box(b.pinv.control(black_box(&b.states[k]), 0.0).unwrap().u[0])
+            })
+        });
+        c.bench_function(&format!("{name}/qp/{suffix}"), |bench| {
+            bench.iter(|| {
+                k = (k + 1) % b.states.len();
+                black_box(b.qp.control(black_box(&b.states[k]), 0.0).unwrap().u[0])
+            })
+        });
+        c.bench_function(&format!("{name}/qp_every_cycle/{suffix}"), |bench| {
+            bench.iter(|| {
+                k = (k + 1) % b.states.len();
+                black_box(b.qp_every_cycle.control(black_box(&b.states[k]), 0.0).unwrap().u[0])
+            })
+        });
     }
 }
 

@@ -1,17 +1,29 @@
 //! Shared set-up of the control-cycle benchmarks (`benches/control_cycle.rs`
-//! and `tandem bench`): one robot, a seeded field of spherical obstacles, and
-//! the pseudo-inverse and QP controllers on the same task.
+//! and `tandem bench`): one robot, a seeded field of spherical obstacles, the
+//! pseudo-inverse and QP controllers on the same task, and seeded states.
 //!
 //! The task is the EE pose (6 rows) when the robot has Δm ≥ 6 and a spatial
 //! arm, the position when Δm < 6, and the planar position for a planar robot
-//! (whose vz row is identically zero). The reference holds the EE pose of a
-//! random configuration. The QP is the soft variant with the robot's velocity
-//! bounds, joint-limit dampers (ρ_i = 0.2, ρ_s = 0.02) and obstacle dampers
-//! (d_i = 0.3 m, d_s = 0.05 m).
+//! (whose vz row is identically zero). The QP is the soft variant with the
+//! robot's velocity bounds, joint-limit dampers (ρ_i = 0.2, ρ_s = 0.02) and
+//! obstacle dampers (d_i = 0.3 m, d_s = 0.05 m, the 8 closest pairs).
+//!
+//! Two state sets ([`StateSet`]):
+//! * **tracking** — what a control loop sees: a collision-free nominal
+//!   configuration whose EE pose is the reference, obstacles placed 0.08 to
+//!   0.5 m from the robot (so that some dampers are active), and states
+//!   perturbed from the nominal (±0.05 m, ±0.1 rad) that keep every robot
+//!   body at least 0.06 m from every obstacle. Task errors are centimetres.
+//! * **saturated** — a stress test: unrelated random configurations and a
+//!   reference pose from yet another one (task errors of metres, so the
+//!   velocity bounds bind in almost every state), obstacles on a ring of
+//!   0.8–2 m around the origin, penetration allowed.
 
-use crate::collision::{Obstacle, ObstacleShape};
+use nalgebra::Vector3;
+
+use crate::collision::{CollisionWorld, Obstacle, ObstacleShape, PairTarget};
 use crate::control::{ObstacleDamper, PinvController, PinvSettings, QpController, QpSettings};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::kinematics::{Kinematics, TaskRows};
 use crate::model::{JointKind, MobileManipulator};
 use crate::task::Task;
@@ -74,6 +86,26 @@ pub fn task_rows(robot: &MobileManipulator) -> TaskRows {
     }
 }
 
+/// Which states a benchmark evaluates (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum StateSet {
+    /// Small task errors near obstacles, collision-free.
+    #[default]
+    Tracking,
+    /// Large task errors, unrelated configurations.
+    Saturated,
+}
+
+impl StateSet {
+    /// `"tracking"` or `"saturated"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            StateSet::Tracking => "tracking",
+            StateSet::Saturated => "saturated",
+        }
+    }
+}
+
 /// Everything one benchmark needs.
 #[derive(Debug)]
 pub struct CycleBench {
@@ -81,17 +113,127 @@ pub struct CycleBench {
     pub pinv: PinvController,
     /// QP controller.
     pub qp: QpController,
-    /// Seeded states at which both are evaluated.
+    /// The same QP with the unconstrained check off: Clarabel every cycle.
+    pub qp_every_cycle: QpController,
+    /// Seeded states at which all are evaluated.
     pub states: Vec<Vec<f64>>,
 }
 
-/// Builds both controllers with `n_obstacles` seeded spheres and `n_states`
-/// seeded states.
-pub fn cycle_bench(robot: &MobileManipulator, n_obstacles: usize, n_states: usize, seed: u64) -> Result<CycleBench> {
+/// Smallest robot–obstacle distance (self-collision pairs left out).
+fn obstacle_clearance(world: &mut CollisionWorld, kin: &mut Kinematics, q: &[f64]) -> Result<f64> {
+    kin.update(q)?;
+    world.update(kin, 0.0)?;
+    Ok(world
+        .reports()
+        .iter()
+        .filter(|r| matches!(r.target, PairTarget::Obstacle(_)))
+        .map(|r| r.distance)
+        .fold(f64::INFINITY, f64::min))
+}
+
+/// A sphere of random radius at a random point of the box around the robot.
+fn random_sphere(rng: &mut SplitRng, centre: Vector3<f64>, planar: bool, i: usize) -> Obstacle {
+    let z = if planar { 0.0 } else { rng.uniform(0.1, 1.4) };
+    let p = [centre.x + rng.uniform(-1.2, 1.2), centre.y + rng.uniform(-1.2, 1.2), z];
+    Obstacle::new(
+        format!("sphere{i}"),
+        ObstacleShape::Ball {
+            radius: rng.uniform(0.05, 0.15),
+        },
+        crate::math::transform_from_xyz_rpy(p, [0.0; 3]),
+    )
+}
+
+/// `q` moved by up to ±0.05 m / ±0.1 rad per coordinate, kept in the limits.
+fn perturbed(robot: &MobileManipulator, q: &[f64], rng: &mut SplitRng) -> Vec<f64> {
+    let mut out = q.to_vec();
+    let pd = robot.platform().posture_dim();
+    for (i, v) in out.iter_mut().enumerate() {
+        let step = if pd == 3 && i < 2 { 0.05 } else { 0.1 };
+        *v += rng.uniform(-step, step);
+    }
+    let ao = robot.arm_offset();
+    for (j, joint) in robot.arm().joints().iter().enumerate() {
+        out[ao + j] = out[ao + j].clamp(joint.limits.min, joint.limits.max);
+    }
+    out
+}
+
+/// Builds the controllers with `n_obstacles` seeded spheres and `n_states`
+/// seeded states of the given set.
+pub fn cycle_bench(
+    robot: &MobileManipulator,
+    n_obstacles: usize,
+    n_states: usize,
+    seed: u64,
+    set: StateSet,
+) -> Result<CycleBench> {
     let mut rng = SplitRng::new(seed);
     let rows = task_rows(robot);
+    let planar = rows == TaskRows::PlanarPosition;
     let mut kin = Kinematics::new(robot);
-    kin.update(&random_configuration(robot, &mut rng))?;
+    let (nominal, obstacles, states) = match set {
+        StateSet::Saturated => {
+            let nominal = random_configuration(robot, &mut rng);
+            let obstacles: Vec<Obstacle> = (0..n_obstacles)
+                .map(|i| {
+                    let (r, a) = (rng.uniform(0.8, 2.0), rng.uniform(-3.1, 3.1));
+                    let z = if planar { 0.0 } else { rng.uniform(0.2, 1.4) };
+                    Obstacle::new(
+                        format!("sphere{i}"),
+                        ObstacleShape::Ball {
+                            radius: rng.uniform(0.05, 0.15),
+                        },
+                        crate::math::transform_from_xyz_rpy([r * a.cos(), r * a.sin(), z], [0.0; 3]),
+                    )
+                })
+                .collect();
+            let states = (0..n_states).map(|_| random_configuration(robot, &mut rng)).collect();
+            (nominal, obstacles, states)
+        }
+        StateSet::Tracking => {
+            // Obstacles are placed relative to the nominal configuration;
+            // only robot–obstacle pairs are checked (self-collision pairs
+            // are what they are at the nominal).
+            let nominal = random_configuration(robot, &mut rng);
+            kin.update(&nominal)?;
+            let base = kin
+                .body_frame(crate::kinematics::Body::Platform)
+                .map_or(Vector3::zeros(), |f| f.translation.vector);
+            let mut obstacles = Vec::with_capacity(n_obstacles);
+            let mut attempts = 0;
+            while obstacles.len() < n_obstacles {
+                attempts += 1;
+                if attempts > 10_000 {
+                    return Err(Error::param(
+                        "benchmark",
+                        "could not place the obstacles 0.08–0.5 m from the robot",
+                    ));
+                }
+                let o = random_sphere(&mut rng, base, planar, obstacles.len());
+                let mut world = CollisionWorld::new(robot, vec![o.clone()])?;
+                let d = obstacle_clearance(&mut world, &mut kin, &nominal)?;
+                if (0.08..=0.5).contains(&d) {
+                    obstacles.push(o);
+                }
+            }
+            let mut world = CollisionWorld::new(robot, obstacles.clone())?;
+            let mut states = Vec::with_capacity(n_states);
+            let mut attempts = 0;
+            while states.len() < n_states {
+                attempts += 1;
+                if attempts > 1000 * n_states.max(1) {
+                    return Err(Error::param("benchmark", "could not sample collision-free states"));
+                }
+                let q = perturbed(robot, &nominal, &mut rng);
+                if obstacle_clearance(&mut world, &mut kin, &q)? >= 0.06 {
+                    states.push(q);
+                }
+            }
+            (nominal, obstacles, states)
+        }
+    };
+    kin.update(&nominal)?;
     let ee = *kin.ee_pose();
     let reference = Reference {
         position: PositionPath::Constant {
@@ -102,23 +244,6 @@ pub fn cycle_bench(robot: &MobileManipulator, n_obstacles: usize, n_states: usiz
         },
     };
     let task = Task::new(rows, &[2.0], 2.0)?;
-    let obstacles: Vec<Obstacle> = (0..n_obstacles)
-        .map(|i| {
-            let (r, a) = (rng.uniform(0.8, 2.0), rng.uniform(-3.1, 3.1));
-            let z = if rows == TaskRows::PlanarPosition {
-                0.0
-            } else {
-                rng.uniform(0.2, 1.4)
-            };
-            Obstacle::new(
-                format!("sphere{i}"),
-                ObstacleShape::Ball {
-                    radius: rng.uniform(0.05, 0.15),
-                },
-                crate::math::transform_from_xyz_rpy([r * a.cos(), r * a.sin(), z], [0.0; 3]),
-            )
-        })
-        .collect();
     let pinv = PinvController::new(
         robot,
         task.clone(),
@@ -138,7 +263,20 @@ pub fn cycle_bench(robot: &MobileManipulator, n_obstacles: usize, n_states: usiz
             max_rows: Some(8),
         });
     }
-    let qp = QpController::new(robot, task, reference, vec![], obstacles, settings)?;
-    let states = (0..n_states).map(|_| random_configuration(robot, &mut rng)).collect();
-    Ok(CycleBench { pinv, qp, states })
+    let qp = QpController::new(
+        robot,
+        task.clone(),
+        reference.clone(),
+        vec![],
+        obstacles.clone(),
+        settings.clone(),
+    )?;
+    settings.solver.unconstrained_check = false;
+    let qp_every_cycle = QpController::new(robot, task, reference, vec![], obstacles, settings)?;
+    Ok(CycleBench {
+        pinv,
+        qp,
+        qp_every_cycle,
+        states,
+    })
 }

@@ -27,6 +27,13 @@
 //! so the rate row, is then accurate to ≈ 1e−3 relative. Separated pairs are
 //! queried without heap allocation; a penetrating pair goes through parry's
 //! EPA, which allocates.
+//!
+//! Broad phase ([`CollisionWorld::set_cutoff`], default off): every body and
+//! obstacle carries a bounding sphere. A pair whose spheres are more than the
+//! cutoff apart is not queried exactly: its report holds the sphere-gap lower
+//! bound on the distance, `exact = false` and a zero row. A queried pair
+//! farther than the cutoff also gets a zero row (no point Jacobian). The
+//! minimum distance is exact whenever it is below the cutoff.
 
 use nalgebra::{Matrix3xX, Vector3};
 use parry3d_f64::math::{Matrix as PMat3, Pose, Rotation as PRot, Vector as PVec};
@@ -225,6 +232,8 @@ pub struct RobotShape {
     offset: Transform,
     /// The body is `shape` dilated by this radius (m).
     margin: f64,
+    /// Bounding sphere in the body frame (centre, radius incl. the margin).
+    bound: (Vector3<f64>, f64),
 }
 
 /// The result of one pair query (see the module docs for the conventions).
@@ -246,6 +255,10 @@ pub struct DistanceReport {
     pub row: Vec<f64>,
     /// `ḋ = row · η + offset`: offset (m/s), `−nᵀ v_o`.
     pub offset: f64,
+    /// False when the broad phase skipped the exact query: `distance` is
+    /// then a lower bound (the gap between bounding spheres), the normal and
+    /// witness points are those of the spheres, and row and offset are zero.
+    pub exact: bool,
 }
 
 /// Robot bodies, obstacles, the pair list and the latest distance reports.
@@ -256,6 +269,16 @@ pub struct CollisionWorld {
     reports: Vec<DistanceReport>,
     jp_a: Matrix3xX<f64>,
     jp_b: Matrix3xX<f64>,
+    /// Poses of the bodies and obstacles at the last update (each computed
+    /// once per update, however many pairs use it).
+    body_poses: Vec<Pose>,
+    obstacle_poses: Vec<Pose>,
+    /// World centres of the bounding spheres at the last update.
+    body_centres: Vec<Vector3<f64>>,
+    obstacle_centres: Vec<Vector3<f64>>,
+    /// Obstacle bounding spheres in the obstacle frame (centre, radius).
+    obstacle_bounds: Vec<(Vector3<f64>, f64)>,
+    cutoff: f64,
 }
 
 fn to_pose(t: &Transform) -> Pose {
@@ -301,6 +324,7 @@ impl CollisionWorld {
             bodies.push(RobotShape {
                 name: "platform".into(),
                 body: Body::Platform,
+                bound: bounding_sphere(&shape),
                 shape,
                 offset,
                 margin: 0.0,
@@ -326,9 +350,11 @@ impl CollisionWorld {
             } else {
                 (SharedShape::segment(PVec::ZERO, PVec::new(end.x, end.y, end.z)), r)
             };
+            let (c, radius) = bounding_sphere(&shape);
             bodies.push(RobotShape {
                 name: format!("link{i}"),
                 body: Body::Link(i),
+                bound: (c, radius + margin),
                 shape,
                 offset: Transform::identity(),
                 margin,
@@ -352,6 +378,7 @@ impl CollisionWorld {
             normal: Vector3::z(),
             row: vec![0.0; n_eta],
             offset: 0.0,
+            exact: true,
         };
         for b in 0..bodies.len() {
             for o in 0..obstacles.len() {
@@ -369,7 +396,23 @@ impl CollisionWorld {
             };
             reports.push(blank(find(a)?, PairTarget::Body(find(b)?)));
         }
+        let obstacle_bounds = obstacles
+            .iter()
+            .map(|(o, shape, off, margin)| match o.shape {
+                ObstacleShape::HalfSpace { .. } => (Vector3::zeros(), f64::INFINITY),
+                _ => {
+                    let (c, r) = bounding_sphere(shape);
+                    ((off * nalgebra::Point3::from(c)).coords, r + margin)
+                }
+            })
+            .collect();
         Ok(CollisionWorld {
+            body_poses: vec![Pose::IDENTITY; bodies.len()],
+            obstacle_poses: vec![Pose::IDENTITY; obstacles.len()],
+            body_centres: vec![Vector3::zeros(); bodies.len()],
+            obstacle_centres: vec![Vector3::zeros(); obstacles.len()],
+            obstacle_bounds,
+            cutoff: f64::INFINITY,
             bodies,
             obstacles,
             reports,
@@ -414,23 +457,46 @@ impl CollisionWorld {
     /// Recomputes every pair at the kinematics' configuration and time `t`
     /// (which places moving obstacles).
     pub fn update(&mut self, kin: &Kinematics, t: f64) -> Result<()> {
+        for b in 0..self.bodies.len() {
+            let tf = self.body_pose(kin, b);
+            self.body_poses[b] = to_pose(&tf);
+            let (c, _) = self.bodies[b].bound;
+            self.body_centres[b] = (tf * nalgebra::Point3::from(c)).coords;
+        }
+        for (o, (obs, _, off, _)) in self.obstacles.iter().enumerate() {
+            let pose = obs.pose_at(t);
+            self.obstacle_poses[o] = to_pose(&(pose * off));
+            self.obstacle_centres[o] = (pose * nalgebra::Point3::from(self.obstacle_bounds[o].0)).coords;
+        }
         for k in 0..self.reports.len() {
             let (rb, target) = (self.reports[k].robot_body, self.reports[k].target);
-            let pose_a = to_pose(&self.body_pose(kin, rb));
+            let (c_b, r_b) = match target {
+                PairTarget::Obstacle(o) => (self.obstacle_centres[o], self.obstacle_bounds[o].1),
+                PairTarget::Body(b) => (self.body_centres[b], self.bodies[b].bound.1),
+            };
+            let (c_a, r_a) = (self.body_centres[rb], self.bodies[rb].bound.1);
+            let gap = (c_a - c_b).norm() - r_a - r_b;
+            if gap > self.cutoff {
+                let rep = &mut self.reports[k];
+                let n = (c_a - c_b) / (c_a - c_b).norm();
+                rep.distance = gap;
+                rep.normal = n;
+                rep.point_robot = c_a - n * r_a;
+                rep.point_other = c_b + n * r_b;
+                rep.row.iter_mut().for_each(|v| *v = 0.0);
+                rep.offset = 0.0;
+                rep.exact = false;
+                continue;
+            }
+            let pose_a = self.body_poses[rb];
             let (pose_b, shape_b, margin_b, v_o, body_b) = match target {
                 PairTarget::Obstacle(o) => {
-                    let (obs, shape, off, margin) = &self.obstacles[o];
-                    (
-                        to_pose(&(obs.pose_at(t) * off)),
-                        shape.clone(),
-                        *margin,
-                        obs.velocity,
-                        None,
-                    )
+                    let (obs, shape, _, margin) = &self.obstacles[o];
+                    (self.obstacle_poses[o], shape.as_ref(), *margin, obs.velocity, None)
                 }
                 PairTarget::Body(b) => (
-                    to_pose(&self.body_pose(kin, b)),
-                    self.bodies[b].shape.clone(),
+                    self.body_poses[b],
+                    self.bodies[b].shape.as_ref(),
                     self.bodies[b].margin,
                     Vector3::zeros(),
                     Some(self.bodies[b].body),
@@ -443,13 +509,14 @@ impl CollisionWorld {
             // normal1 points from the other shape toward the robot body.
             let contact = parry3d_f64::query::contact(
                 &pose_b,
-                shape_b.as_ref(),
+                shape_b,
                 &pose_a,
                 self.bodies[rb].shape.as_ref(),
                 MAX_QUERY_DISTANCE,
             )
             .map_err(|_| Error::param("collision", "unsupported shape pair"))?;
             let rep = &mut self.reports[k];
+            rep.exact = true;
             let Some(c) = contact else {
                 rep.distance = MAX_QUERY_DISTANCE;
                 rep.row.iter_mut().for_each(|v| *v = 0.0);
@@ -462,6 +529,11 @@ impl CollisionWorld {
             rep.point_robot = from_vec(c.point2) - rep.normal * margin_a;
             rep.point_other = from_vec(c.point1) + rep.normal * margin_b;
             let n = rep.normal;
+            rep.offset = -n.dot(&v_o);
+            if rep.distance > self.cutoff {
+                rep.row.iter_mut().for_each(|v| *v = 0.0);
+                continue;
+            }
             kin.point_jacobian_into(self.bodies[rb].body, &rep.point_robot, &mut self.jp_a)?;
             for (j, r) in rep.row.iter_mut().enumerate() {
                 *r = n.dot(&self.jp_a.column(j).into_owned());
@@ -472,8 +544,29 @@ impl CollisionWorld {
                     *r -= n.dot(&self.jp_b.column(j).into_owned());
                 }
             }
-            rep.offset = -n.dot(&v_o);
         }
         Ok(())
     }
+
+    /// Sets the broad-phase cutoff (m, ≥ 0; `inf` = every pair exact, the
+    /// default): pairs farther apart than this get a lower bound and a zero
+    /// row instead of an exact query (see the module docs).
+    pub fn set_cutoff(&mut self, cutoff: f64) -> Result<()> {
+        if cutoff.is_nan() || cutoff < 0.0 {
+            return Err(Error::param("collision cutoff", format!("must be ≥ 0, got {cutoff}")));
+        }
+        self.cutoff = cutoff;
+        Ok(())
+    }
+
+    /// The broad-phase cutoff (m).
+    pub fn cutoff(&self) -> f64 {
+        self.cutoff
+    }
+}
+
+/// A shape's bounding sphere in its own frame.
+fn bounding_sphere(shape: &SharedShape) -> (Vector3<f64>, f64) {
+    let b = shape.compute_local_bounding_sphere();
+    (from_vec(b.center()), b.radius())
 }

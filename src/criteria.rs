@@ -117,6 +117,17 @@ impl Criteria {
             .any(|c| matches!(c.kind, CriterionKind::ObstaclePotential { .. }))
     }
 
+    /// The largest influence distance of the obstacle terms (m; 0 without).
+    pub fn distance_reach(&self) -> f64 {
+        self.terms
+            .iter()
+            .filter_map(|c| match c.kind {
+                CriterionKind::ObstaclePotential { influence_distance } => Some(influence_distance),
+                _ => None,
+            })
+            .fold(0.0, f64::max)
+    }
+
     /// Evaluates `P = Σ k_i P_i` and writes `∇_η P` (length Δm) into
     /// `grad_eta`. `kin` must be updated, `world` too when an obstacle term is
     /// present. No allocation.

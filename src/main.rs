@@ -26,7 +26,7 @@ unsafe impl GlobalAlloc for CountingAllocator {
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;
 
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
 use serde_json::json;
 use tandem::{Kinematics, Measure, MobileManipulator, TaskRows, WheelKind, load_robot};
 
@@ -91,10 +91,12 @@ enum Command {
         #[arg(long)]
         out: Option<std::path::PathBuf>,
     },
-    /// Time both controllers' control cycles on the same seeded random states,
+    /// Time the control cycles of the pseudo-inverse law, the QP, and the QP
+    /// with Clarabel forced every cycle, on the same seeded random states,
     /// interleaved, in one process; print one JSON object (medians, p99 and
-    /// maxima in µs, the QP/pseudo-inverse median ratio, QP iterations and
-    /// heap allocations per cycle).
+    /// maxima in µs, QP/pseudo-inverse median ratios, Clarabel iterations,
+    /// the fraction of QP cycles that called Clarabel, heap allocations per
+    /// cycle counted by the binary's global allocator).
     Bench {
         /// Robot file or built-in robot (default frankie).
         #[arg(default_value = "frankie")]
@@ -105,6 +107,11 @@ enum Command {
         /// Number of control cycles per controller.
         #[arg(long, default_value_t = 2000)]
         cycles: usize,
+        /// State set: `tracking` (centimetre task errors, collision-free
+        /// states near obstacles, some dampers active) or `saturated` (task
+        /// errors of metres: the velocity bounds bind in almost every state).
+        #[arg(long, value_enum, default_value_t = StatesArg::Tracking)]
+        states: StatesArg,
     },
 }
 
@@ -125,10 +132,11 @@ fn main() -> ExitCode {
         Some(Command::Kinematics { robot, q }) => kinematics(&robot, &q),
         Some(Command::Compare { problem, out }) => compare(&problem, out),
         Some(Command::Bench {
+            states,
             robot,
             obstacles,
             cycles,
-        }) => bench(&robot, obstacles, cycles),
+        }) => bench(&robot, obstacles, cycles, states),
         Some(Command::Robots) => {
             for (name, text) in tandem::BUILTIN_ROBOTS {
                 let desc = text
@@ -192,60 +200,87 @@ fn run(problem: &str, out: Option<std::path::PathBuf>, quiet: bool) -> Result<()
     Ok(())
 }
 
+/// `--states` of `tandem bench`.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum StatesArg {
+    /// Small task errors near obstacles, collision-free.
+    Tracking,
+    /// Large task errors, unrelated configurations.
+    Saturated,
+}
+
 fn stats(mut v: Vec<f64>) -> serde_json::Value {
     v.sort_by(f64::total_cmp);
     let pick = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
     json!({ "median": pick(0.5), "p99": pick(0.99), "max": v[v.len() - 1] })
 }
 
-fn bench(robot: &str, obstacles: usize, cycles: usize) -> Result<(), Box<dyn std::error::Error>> {
+fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Result<(), Box<dyn std::error::Error>> {
+    use tandem::benchmark::StateSet;
     use tandem::control::Controller;
     if cycles == 0 {
         return Err("--cycles must be at least 1".into());
     }
+    let set = match states {
+        StatesArg::Tracking => StateSet::Tracking,
+        StatesArg::Saturated => StateSet::Saturated,
+    };
     let r = load_robot(robot)?;
-    let mut b = tandem::benchmark::cycle_bench(&r, obstacles, 256, 42)?;
+    let mut b = tandem::benchmark::cycle_bench(&r, obstacles, 256, 42, set)?;
     // Warm-up.
     for q in b.states.iter().take(16) {
         b.pinv.control(q, 0.0)?;
         b.qp.control(q, 0.0)?;
+        b.qp_every_cycle.control(q, 0.0)?;
     }
-    let (mut tp, mut tq, mut iters) = (
-        Vec::with_capacity(cycles),
-        Vec::with_capacity(cycles),
-        Vec::with_capacity(cycles),
-    );
-    let (mut ap, mut aq) = (0usize, 0usize);
+    let mut times = [(); 3].map(|_| Vec::with_capacity(cycles));
+    let mut allocations = [0usize; 3];
+    let (mut iters, mut solver_times) = (Vec::with_capacity(cycles), Vec::with_capacity(cycles));
+    let mut called = 0usize;
     for k in 0..cycles {
         let q = &b.states[k % b.states.len()];
-        let a0 = ALLOCATIONS.load(Ordering::Relaxed);
-        let t0 = std::time::Instant::now();
-        std::hint::black_box(b.pinv.control(q, 0.0)?);
-        let t1 = t0.elapsed();
-        let a1 = ALLOCATIONS.load(Ordering::Relaxed);
-        let t2 = std::time::Instant::now();
-        std::hint::black_box(b.qp.control(q, 0.0)?);
-        let t3 = t2.elapsed();
-        let a2 = ALLOCATIONS.load(Ordering::Relaxed);
-        ap += a1 - a0;
-        aq += a2 - a1;
-        tp.push(t1.as_secs_f64() * 1e6);
-        tq.push(t3.as_secs_f64() * 1e6);
-        iters.push(b.qp.iterations() as f64);
+        for (i, (t, a)) in times.iter_mut().zip(&mut allocations).enumerate() {
+            let a0 = ALLOCATIONS.load(Ordering::Relaxed);
+            let t0 = std::time::Instant::now();
+            match i {
+                0 => std::hint::black_box(b.pinv.control(q, 0.0)?.u[0]),
+                1 => std::hint::black_box(b.qp.control(q, 0.0)?.u[0]),
+                _ => std::hint::black_box(b.qp_every_cycle.control(q, 0.0)?.u[0]),
+            };
+            let dt = t0.elapsed().as_secs_f64() * 1e6;
+            *a += ALLOCATIONS.load(Ordering::Relaxed) - a0;
+            t.push(dt);
+            if i == 1 && b.qp.clarabel_called() {
+                called += 1;
+                solver_times.push(dt);
+            }
+        }
+        iters.push(b.qp_every_cycle.iterations() as f64);
     }
-    let (sp, sq) = (stats(tp), stats(tq));
-    let ratio = sq["median"].as_f64().unwrap_or(f64::NAN) / sp["median"].as_f64().unwrap_or(f64::NAN);
+    let [tp, tq, te] = times;
+    let (sp, sq, se) = (stats(tp), stats(tq), stats(te));
+    let median = |v: &serde_json::Value| v["median"].as_f64().unwrap_or(f64::NAN);
+    let per_cycle = |a: usize| a as f64 / cycles as f64;
     let out = json!({
         "robot": r.name(),
+        "states": set.name(),
         "obstacles": obstacles,
         "cycles": cycles,
         "task_rows": tandem::benchmark::task_rows(&r).name(),
         "qp_inequality_rows": b.qp.n_inequalities(),
         "pinv_cycle_us": sp,
         "qp_cycle_us": sq,
-        "ratio_median": ratio,
+        "qp_every_cycle_us": se,
+        "ratio_median": median(&sq) / median(&sp),
+        "ratio_every_cycle_median": median(&se) / median(&sp),
+        "qp_solver_fraction": called as f64 / cycles as f64,
+        "qp_solver_cycle_us": if solver_times.is_empty() { serde_json::Value::Null } else { stats(solver_times) },
         "qp_iterations_median": stats(iters)["median"],
-        "allocations_per_cycle": { "pinv": ap as f64 / cycles as f64, "qp": aq as f64 / cycles as f64 },
+        "allocations_per_cycle": {
+            "pinv": per_cycle(allocations[0]),
+            "qp": per_cycle(allocations[1]),
+            "qp_every_cycle": per_cycle(allocations[2]),
+        },
     });
     println!("{}", serde_json::to_string_pretty(&out)?);
     Ok(())

@@ -347,3 +347,89 @@ fn half_space_and_polyhedron_distances() {
         platform(1).distance
     );
 }
+
+#[test]
+fn broad_phase_bounds_far_pairs_and_keeps_near_ones_exact() {
+    // Random obstacle fields (every shape kind, a moving one, a wall) around
+    // random configurations: with a cutoff, each pair is either the exact
+    // report (distance, normal, row) of a world without cutoff, or a lower
+    // bound above the cutoff with a zero row; rows are zero beyond it.
+    let cutoff = 0.3;
+    let mut rng = Rng::new(57);
+    let (mut skipped, mut exact_near, mut exact_far) = (0, 0, 0);
+    for file in ["frankie.toml", "omni_panda.toml", "pmm2r.toml"] {
+        let robot = boxed(robot_file(file));
+        for _ in 0..10 {
+            let q = random_q(&robot, &mut rng);
+            let kin = kin_at(&robot, &q);
+            let base = kin.body_frame(Body::Platform).unwrap().translation.vector;
+            let mut obstacles: Vec<Obstacle> = (0..12)
+                .map(|i| {
+                    let shape = match i % 4 {
+                        0 => ObstacleShape::Ball { radius: 0.1 },
+                        1 => ObstacleShape::Cuboid {
+                            half_extents: [0.1, 0.2, 0.05],
+                        },
+                        2 => ObstacleShape::Capsule {
+                            half_height: 0.2,
+                            radius: 0.05,
+                        },
+                        _ => ObstacleShape::ConvexPolyhedron {
+                            points: vec![[0.0, 0.0, 0.0], [0.2, 0.0, 0.0], [0.0, 0.2, 0.0], [0.0, 0.0, 0.2]],
+                        },
+                    };
+                    let p = [
+                        base.x + rng.uniform(-1.5, 1.5),
+                        base.y + rng.uniform(-1.5, 1.5),
+                        rng.uniform(0.0, 1.2),
+                    ];
+                    let rpy = [rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-3.0, 3.0)];
+                    Obstacle::new(format!("o{i}"), shape, transform_from_xyz_rpy(p, rpy))
+                })
+                .collect();
+            obstacles[0].velocity = Vector3::new(0.2, -0.1, 0.0);
+            obstacles.push(Obstacle::new(
+                "wall",
+                ObstacleShape::HalfSpace {
+                    normal: [-1.0, 0.0, 0.0],
+                },
+                at(base.x + 2.5, 0.0, 0.0),
+            ));
+            let mut exact = CollisionWorld::new(&robot, obstacles.clone()).unwrap();
+            let mut broad = CollisionWorld::new(&robot, obstacles).unwrap();
+            broad.set_cutoff(cutoff).unwrap();
+            exact.update(&kin, 0.7).unwrap();
+            broad.update(&kin, 0.7).unwrap();
+            for (e, b) in exact.reports().iter().zip(broad.reports()) {
+                assert!(e.exact);
+                if !b.exact {
+                    skipped += 1;
+                    assert!(b.distance > cutoff && b.distance <= e.distance + 1e-12);
+                    assert!(b.row.iter().all(|v| *v == 0.0));
+                    continue;
+                }
+                assert_eq!(b.distance, e.distance);
+                assert_eq!(b.normal, e.normal);
+                assert_eq!(b.offset, e.offset);
+                if b.distance <= cutoff {
+                    exact_near += 1;
+                    assert_eq!(b.row, e.row);
+                } else {
+                    exact_far += 1;
+                    assert!(b.row.iter().all(|v| *v == 0.0));
+                }
+            }
+            let (de, db) = (exact.min_distance().unwrap(), broad.min_distance().unwrap());
+            assert!(db <= de + 1e-12);
+            if de <= cutoff {
+                assert_eq!(db, de);
+            }
+        }
+    }
+    assert!(
+        skipped > 100 && exact_near > 10 && exact_far > 10,
+        "{skipped} {exact_near} {exact_far}"
+    );
+    let mut w = CollisionWorld::new(&robot_file("pmm2r.toml"), vec![]).unwrap();
+    assert!(w.set_cutoff(-0.1).is_err() && w.set_cutoff(f64::NAN).is_err());
+}

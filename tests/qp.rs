@@ -685,7 +685,7 @@ fn s1_qp_keeps_clear_of_the_table_where_the_pseudo_inverse_does_not() {
 #[test]
 fn capped_obstacle_rows_take_the_closest_pairs() {
     let robot = robot_file("frankie.toml");
-    let mut b = tandem::benchmark::cycle_bench(&robot, 10, 16, 5).unwrap();
+    let mut b = tandem::benchmark::cycle_bench(&robot, 10, 16, 5, tandem::benchmark::StateSet::Saturated).unwrap();
     // 18 box rows and 8 obstacle rows, whatever the number of pairs.
     assert_eq!(b.qp.n_inequalities(), 18 + 8);
     assert!(b.qp.tracking().world().unwrap().reports().len() > 8);

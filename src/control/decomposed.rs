@@ -155,7 +155,7 @@ impl DecomposedController {
         if !settings.alpha0.is_finite() {
             return Err(Error::param("controller.alpha0", "must be finite"));
         }
-        let tr = Tracking::new(robot, task, reference, vec![], obstacles, false)?;
+        let tr = Tracking::new(robot, task, reference, vec![], obstacles, None)?;
         // r0: EE position in R' at q_a⁰ (mount · arm FK · tool).
         let arm_pose = robot.arm().ee_pose(&settings.preferred_arm)?;
         let r0 = (robot.mount() * arm_pose).translation.vector;

@@ -17,7 +17,7 @@ pub use qp::{
     AccelerationLimit, JointLimitDamper, ObstacleDamper, QpController, QpSettings, SolverSettings, VelocityBounds,
     WheelSpeedLimits,
 };
-pub use tracking::Tracking;
+pub use tracking::{EXACT_DISTANCE_REACH, Tracking};
 
 use crate::error::Result;
 
@@ -93,7 +93,9 @@ pub struct Diagnostics {
     pub manipulability: f64,
     /// Arm-only manipulability w_a on the task rows.
     pub arm_manipulability: f64,
-    /// Smallest signed robot–obstacle distance (m), when distances are computed.
+    /// Smallest signed robot–obstacle distance (m), when distances are
+    /// computed. Exact below the controller's broad-phase cutoff (at least
+    /// [`EXACT_DISTANCE_REACH`]); above it, a lower bound.
     pub min_distance: Option<f64>,
     /// Value of the criterion P.
     pub criterion: f64,

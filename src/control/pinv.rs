@@ -112,7 +112,7 @@ impl PinvController {
             }
         }
         Ok(PinvController {
-            tr: Tracking::new(robot, task, reference, criteria, obstacles, false)?,
+            tr: Tracking::new(robot, task, reference, criteria, obstacles, None)?,
             cmd: Command::zeros(robot, 0),
             settings,
         })

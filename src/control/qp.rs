@@ -442,7 +442,7 @@ impl QpController {
             reference,
             criteria,
             obstacles,
-            settings.obstacles.is_some(),
+            settings.obstacles.map(|o| o.influence),
         )?;
         let world = tr.world.as_ref();
         let (m, n_eta, n_u) = (tr.task.dim(), robot.n_eta(), robot.n_u());

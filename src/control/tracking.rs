@@ -28,17 +28,28 @@ pub struct Tracking {
     pub(crate) jt: DMatrix<f64>,
 }
 
+/// Distances below this (m) are always computed exactly by the controllers'
+/// collision worlds, whatever their laws use (so that
+/// [`super::Diagnostics::min_distance`] is exact up to it).
+pub const EXACT_DISTANCE_REACH: f64 = 0.5;
+
 impl Tracking {
     /// Validates the reference and the criteria, checks m ≤ Δm, and builds
     /// the collision world when there are obstacles or self-collision pairs.
-    /// `needs_world` adds the requirement of obstacles (e.g. for dampers).
+    /// `reach`: the distance below which the controller's own law uses
+    /// distance rows (e.g. the damper influence distance); `Some` adds the
+    /// requirement of obstacles.
+    ///
+    /// The world's broad-phase cutoff is the largest of `reach`, the obstacle
+    /// criteria's influence distances and [`EXACT_DISTANCE_REACH`]: pairs
+    /// farther apart than that are bounded, not queried.
     pub(crate) fn new(
         robot: &MobileManipulator,
         task: Task,
         reference: Reference,
         criteria: Vec<Criterion>,
         obstacles: Vec<Obstacle>,
-        needs_world: bool,
+        reach: Option<f64>,
     ) -> Result<Self> {
         reference.validate()?;
         if task.dim() > robot.n_eta() {
@@ -53,12 +64,19 @@ impl Tracking {
         }
         let kin = Kinematics::new(robot);
         let criteria = Criteria::new(criteria, &kin)?;
-        let world = if obstacles.is_empty() && robot.collision().self_pairs.is_empty() {
+        let mut world = if obstacles.is_empty() && robot.collision().self_pairs.is_empty() {
             None
         } else {
             Some(CollisionWorld::new(robot, obstacles)?)
         };
-        if (criteria.needs_distances() || needs_world) && world.is_none() {
+        if let Some(w) = world.as_mut() {
+            let cutoff = criteria
+                .distance_reach()
+                .max(reach.unwrap_or(0.0))
+                .max(EXACT_DISTANCE_REACH);
+            w.set_cutoff(cutoff)?;
+        }
+        if (criteria.needs_distances() || reach.is_some()) && world.is_none() {
             return Err(Error::param(
                 "controller",
                 "obstacle criteria or dampers need obstacles",
