@@ -95,8 +95,9 @@ enum Command {
     /// with Clarabel forced every cycle, on the same seeded random states,
     /// interleaved, in one process; print one JSON object (medians, p99 and
     /// maxima in µs, QP/pseudo-inverse median ratios, Clarabel iterations,
-    /// the fraction of QP cycles that called Clarabel, heap allocations per
-    /// cycle counted by the binary's global allocator).
+    /// the fractions of QP cycles that called Clarabel and that had an active
+    /// damper, heap allocations per cycle counted by the binary's global
+    /// allocator).
     Bench {
         /// Robot file or built-in robot (default frankie).
         #[arg(default_value = "frankie")]
@@ -236,7 +237,7 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
     let mut times = [(); 3].map(|_| Vec::with_capacity(cycles));
     let mut allocations = [0usize; 3];
     let (mut iters, mut solver_times) = (Vec::with_capacity(cycles), Vec::with_capacity(cycles));
-    let mut called = 0usize;
+    let (mut called, mut active) = (0usize, 0usize);
     for k in 0..cycles {
         let q = &b.states[k % b.states.len()];
         for (i, (t, a)) in times.iter_mut().zip(&mut allocations).enumerate() {
@@ -253,6 +254,9 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
             if i == 1 && b.qp.clarabel_called() {
                 called += 1;
                 solver_times.push(dt);
+            }
+            if i == 1 && b.qp.active_dampers() > 0 {
+                active += 1;
             }
         }
         iters.push(b.qp_every_cycle.iterations() as f64);
@@ -274,6 +278,7 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
         "ratio_median": median(&sq) / median(&sp),
         "ratio_every_cycle_median": median(&se) / median(&sp),
         "qp_solver_fraction": called as f64 / cycles as f64,
+        "qp_active_damper_fraction": active as f64 / cycles as f64,
         "qp_solver_cycle_us": if solver_times.is_empty() { serde_json::Value::Null } else { stats(solver_times) },
         "qp_iterations_median": stats(iters)["median"],
         "allocations_per_cycle": {
