@@ -735,19 +735,44 @@ fn compare_and_bench_commands() {
     for f in ["pinv/trajectory.csv", "qp/summary.json", "comparison.svg"] {
         assert!(dir.join(f).exists(), "{f}");
     }
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_tandem"))
-        .args(["bench", "pmm2r", "--obstacles", "3", "--cycles", "50"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    for key in ["pinv_cycle_us", "qp_cycle_us"] {
-        for s in ["median", "p99", "max"] {
-            assert!(v[key][s].as_f64().unwrap() > 0.0, "{key}.{s}");
+    for states in ["tracking", "saturated"] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_tandem"))
+            .args(["bench", "pmm2r", "--obstacles", "3", "--cycles", "50", "--states", states])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(v["states"], states);
+        for key in ["pinv_cycle_us", "qp_cycle_us", "qp_every_cycle_us"] {
+            for s in ["median", "p99", "max"] {
+                assert!(v[key][s].as_f64().unwrap() > 0.0, "{key}.{s}");
+            }
+        }
+        assert!(v["ratio_median"].as_f64().unwrap() > 0.0 && v["ratio_every_cycle_median"].as_f64().unwrap() > 0.0);
+        // The forced controller calls Clarabel every cycle.
+        assert!(v["qp_iterations_median"].as_f64().unwrap() >= 1.0);
+        let fraction = v["qp_solver_fraction"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&fraction));
+        if states == "saturated" {
+            // Task errors of metres: the velocity bounds bind, Clarabel runs.
+            assert!(fraction > 0.5, "{fraction}");
+            assert!(v["qp_solver_cycle_us"]["median"].as_f64().unwrap() > 0.0);
+        }
+        for c in ["pinv", "qp", "qp_every_cycle"] {
+            assert!(v["allocations_per_cycle"][c].is_number());
+        }
+        if states == "tracking" {
+            // Collision-free states (no EPA): Clarabel allocates once per
+            // solve, tandem adds nothing.
+            assert_eq!(v["allocations_per_cycle"]["qp_every_cycle"].as_f64().unwrap(), 1.0);
+            assert_eq!(v["allocations_per_cycle"]["pinv"].as_f64().unwrap(), 0.0);
         }
     }
-    assert!(v["ratio_median"].as_f64().unwrap() > 0.0 && v["qp_iterations_median"].as_f64().unwrap() >= 1.0);
-    assert!(v["allocations_per_cycle"]["pinv"].is_number() && v["allocations_per_cycle"]["qp"].is_number());
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_tandem"))
+        .args(["bench", "pmm2r", "--states", "nowhere"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("tracking"));
 }
 
 #[test]
