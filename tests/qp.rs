@@ -737,7 +737,16 @@ fn compare_and_bench_commands() {
     }
     for states in ["tracking", "saturated"] {
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_tandem"))
-            .args(["bench", "pmm2r", "--obstacles", "3", "--cycles", "50", "--states", states])
+            .args([
+                "bench",
+                "pmm2r",
+                "--obstacles",
+                "3",
+                "--cycles",
+                "50",
+                "--states",
+                states,
+            ])
             .output()
             .unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
