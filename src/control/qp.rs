@@ -634,7 +634,8 @@ impl QpController {
         (DMatrix::from_row_slice(self.rows.len(), n_u, &self.g), self.h.clone())
     }
 
-    /// Clarabel iterations of the last accepted solve.
+    /// Clarabel iterations of the last cycle's last solve (0 when the cycle
+    /// did not call Clarabel).
     pub fn iterations(&self) -> u32 {
         self.iterations
     }
@@ -991,12 +992,12 @@ impl QpController {
         let p = self.tr.evaluate(q, t)?;
         self.fill_inequalities();
         self.clarabel_called = false;
+        self.iterations = 0;
 
         let soft = self.settings.soft_task;
         let have_u0 = self.unconstrained(soft);
         let status = if have_u0 && self.settings.solver.unconstrained_check && self.row_violation(&self.u0) <= 0.0 {
             self.cmd.u.copy_from_slice(&self.u0);
-            self.iterations = 0;
             ControlStatus::Solved
         } else {
             // The soft closed form exists unless the data are not finite.
