@@ -1034,13 +1034,20 @@ impl Scenario {
     /// The QP controller of this scenario's task, reference, criteria and
     /// obstacles with [`Scenario::qp_settings`].
     pub fn qp_controller(&self) -> Result<QpController> {
+        self.qp_controller_with(self.qp_settings()?)
+    }
+
+    /// The QP controller of this scenario's task, reference, criteria and
+    /// obstacles with the given settings (e.g. [`Scenario::qp_settings`]
+    /// edited).
+    pub fn qp_controller_with(&self, settings: QpSettings) -> Result<QpController> {
         QpController::new(
             &self.robot,
             self.task.clone(),
             self.reference.clone(),
             self.criteria.clone(),
             self.obstacles.clone(),
-            self.qp_settings()?,
+            settings,
         )
     }
 

@@ -145,15 +145,7 @@ fn qp_control_cycle_allocations() {
     let run = |check: bool| {
         let mut settings = s.qp_settings().unwrap();
         settings.solver.unconstrained_check = check;
-        let mut c = tandem::control::QpController::new(
-            &s.robot,
-            s.task.clone(),
-            s.reference.clone(),
-            s.criteria.clone(),
-            s.obstacles.clone(),
-            settings,
-        )
-        .unwrap();
+        let mut c = s.qp_controller_with(settings).unwrap();
         let mut q = s.q0.clone();
         let mut next = q.clone();
         c.control(&q, 0.0).unwrap();

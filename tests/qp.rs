@@ -163,36 +163,24 @@ fn t3_soft_qp_is_damped_least_squares_on_the_residual() {
     }
 }
 
-/// The scenario's QP controller with the unconstrained check on or off and
-/// tolerances 1e−9 when `tight`.
-fn qp_with(s: &Scenario, check: bool, tight: bool) -> QpController {
+/// The scenario's QP controller with the unconstrained check on or off and,
+/// when given, all Clarabel tolerances set to `tol`.
+fn qp_with(s: &Scenario, check: bool, tol: Option<f64>) -> QpController {
     let mut settings = s.qp_settings().unwrap();
     settings.solver.unconstrained_check = check;
-    if tight {
-        for tol in [
-            &mut settings.solver.tol_gap_abs,
-            &mut settings.solver.tol_gap_rel,
-            &mut settings.solver.tol_feas,
-        ] {
-            *tol = 1e-9;
-        }
+    if let Some(t) = tol {
+        settings.solver.tol_gap_abs = t;
+        settings.solver.tol_gap_rel = t;
+        settings.solver.tol_feas = t;
     }
-    QpController::new(
-        &s.robot,
-        s.task.clone(),
-        s.reference.clone(),
-        s.criteria.clone(),
-        s.obstacles.clone(),
-        settings,
-    )
-    .unwrap()
+    s.qp_controller_with(settings).unwrap()
 }
 
 #[test]
 fn persistent_solver_equals_a_fresh_one_over_a_trajectory() {
     use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver};
     let s = scenario("qp_q2_obstacle.toml");
-    let mut qp = qp_with(&s, false, false);
+    let mut qp = qp_with(&s, false, None);
     let mut q = s.q0.clone();
     let mut next = q.clone();
     let mut worst: f64 = 0.0;
@@ -274,25 +262,8 @@ fn condensed_soft_qp_equals_the_spec_slack_form_with_binding_rows() {
         "s1_whiteboard_qp.toml",
     ] {
         let s = scenario(file);
-        let mut settings = s.qp_settings().unwrap();
-        assert!(settings.soft_task);
-        for tol in [
-            &mut settings.solver.tol_gap_abs,
-            &mut settings.solver.tol_gap_rel,
-            &mut settings.solver.tol_feas,
-        ] {
-            *tol = 1e-10;
-        }
-        settings.solver.unconstrained_check = false;
-        let mut qp = QpController::new(
-            &s.robot,
-            s.task.clone(),
-            s.reference.clone(),
-            s.criteria.clone(),
-            s.obstacles.clone(),
-            settings,
-        )
-        .unwrap();
+        assert!(s.qp_settings().unwrap().soft_task);
+        let mut qp = qp_with(&s, false, Some(1e-10));
         let mut q = s.q0.clone();
         let mut next = q.clone();
         let (mut worst, mut compared, mut binding): (f64, usize, usize) = (0.0, 0, 0);
@@ -331,8 +302,8 @@ fn unconstrained_check_changes_nothing_but_skips_clarabel() {
         assert!(s.qp_settings().unwrap().solver.unconstrained_check);
         // Tight tolerances: Clarabel's default 1e−8 stopping test leaves ~1e−6
         // in u, while the closed form is exact.
-        let mut with_check = qp_with(&s, true, true);
-        let mut always = qp_with(&s, false, true);
+        let mut with_check = qp_with(&s, true, Some(1e-9));
+        let mut always = qp_with(&s, false, Some(1e-9));
         let mut q = s.q0.clone();
         let mut next = q.clone();
         let (mut worst, mut skipped, mut called): (f64, usize, usize) = (0.0, 0, 0);
