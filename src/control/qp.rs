@@ -48,9 +48,9 @@
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
-use nalgebra::{DMatrix, Matrix6, Vector6};
+use nalgebra::{DMatrix, Vector6};
 
-use super::tracking::Tracking;
+use super::tracking::{Tracking, weighted_padded_gram};
 use super::{Command, ControlStatus, Controller, Fallback};
 use crate::collision::Obstacle;
 use crate::criteria::Criterion;
@@ -346,6 +346,9 @@ struct Problem {
     nzval: Vec<f64>,
     q: Vec<f64>,
     b: Vec<f64>,
+    /// u₀ the soft form's data were built with (u = offset + x); zero for
+    /// the hard form.
+    offset: Vec<f64>,
     solver: DefaultSolver<f64>,
 }
 
@@ -577,6 +580,7 @@ impl QpController {
                 nzval: vec![0.0; nnz],
                 q,
                 b,
+                offset: vec![0.0; n_u],
                 solver,
             })
         };
@@ -693,14 +697,13 @@ impl QpController {
         if !self.rows.is_empty() {
             cones.push(SupportedConeT::NonnegativeConeT(self.rows.len()));
         }
-        let offset = if p.soft { self.u0.clone() } else { vec![0.0; n_u] };
         ClarabelProblem {
             p: pm,
             q: p.q.clone(),
             a,
             b: p.b.clone(),
             cones,
-            offset,
+            offset: p.offset.clone(),
         }
     }
 
@@ -818,15 +821,7 @@ impl QpController {
         let n_eta = self.tr.grad.len();
         let w = &self.settings.weights;
         let jt = &self.tr.jt;
-        let mut gram = Matrix6::identity();
-        for a in 0..m {
-            for b in 0..=a {
-                let v: f64 = (0..n_eta).map(|c| jt[(a, c)] * jt[(b, c)] / w[c]).sum();
-                gram[(a, b)] = v;
-                gram[(b, a)] = v;
-            }
-            gram[(a, a)] += mu2;
-        }
+        let gram = weighted_padded_gram(jt, 0, n_eta, |c| 1.0 / w[c], mu2);
         let Some(chol) = gram.cholesky() else {
             return false;
         };
@@ -907,9 +902,10 @@ impl QpController {
                 }
                 *v = x;
             }
+            problem.offset.copy_from_slice(&self.u0);
             for (r, b) in problem.b.iter_mut().enumerate() {
                 let g = &self.g[r * n_u..(r + 1) * n_u];
-                *b = self.h[r] - g.iter().zip(&self.u0).map(|(a, u)| a * u).sum::<f64>();
+                *b = self.h[r] - g.iter().zip(&problem.offset).map(|(a, u)| a * u).sum::<f64>();
             }
         } else {
             problem.q.iter_mut().for_each(|v| *v = 0.0);
@@ -927,12 +923,8 @@ impl QpController {
         problem.solver.solve();
         let status = problem.solver.solution.status;
         let x = &problem.solver.solution.x[..n_u];
-        if problem.soft {
-            for ((u, x), u0) in self.cmd.u.iter_mut().zip(x).zip(&self.u0) {
-                *u = u0 + x;
-            }
-        } else {
-            self.cmd.u.copy_from_slice(x);
+        for ((u, x), u0) in self.cmd.u.iter_mut().zip(x).zip(&problem.offset) {
+            *u = u0 + x;
         }
         self.iterations = problem.solver.solution.iterations;
         status

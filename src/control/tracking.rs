@@ -175,11 +175,23 @@ impl Tracking {
 /// `J Jᵀ + μ² I` over the columns `c0..c1` of J (m ≤ 6 rows), padded with the
 /// identity to 6 × 6 so that a fixed-size (allocation-free) Cholesky applies.
 pub(crate) fn padded_gram(j: &DMatrix<f64>, c0: usize, c1: usize, mu2: f64) -> Matrix6<f64> {
+    weighted_padded_gram(j, c0, c1, |_| 1.0, mu2)
+}
+
+/// `J W Jᵀ + μ² I`, `W = diag(weight(c))`, over the columns `c0..c1` of J,
+/// padded like [`padded_gram`].
+pub(crate) fn weighted_padded_gram(
+    j: &DMatrix<f64>,
+    c0: usize,
+    c1: usize,
+    weight: impl Fn(usize) -> f64,
+    mu2: f64,
+) -> Matrix6<f64> {
     let m = j.nrows();
     let mut g = Matrix6::identity();
     for a in 0..m {
         for b in 0..=a {
-            let v: f64 = (c0..c1).map(|c| j[(a, c)] * j[(b, c)]).sum();
+            let v: f64 = (c0..c1).map(|c| j[(a, c)] * j[(b, c)] * weight(c)).sum();
             g[(a, b)] = v;
             g[(b, a)] = v;
         }
