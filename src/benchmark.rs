@@ -131,10 +131,8 @@ fn obstacle_clearance(world: &mut CollisionWorld, kin: &mut Kinematics, q: &[f64
         .fold(f64::INFINITY, f64::min))
 }
 
-/// A sphere of random radius at a random point of the box around the robot.
-fn random_sphere(rng: &mut SplitRng, centre: Vector3<f64>, planar: bool, i: usize) -> Obstacle {
-    let z = if planar { 0.0 } else { rng.uniform(0.1, 1.4) };
-    let p = [centre.x + rng.uniform(-1.2, 1.2), centre.y + rng.uniform(-1.2, 1.2), z];
+/// Sphere `i` at `p` with a random radius in [0.05, 0.15) m.
+fn sphere(rng: &mut SplitRng, i: usize, p: [f64; 3]) -> Obstacle {
     Obstacle::new(
         format!("sphere{i}"),
         ObstacleShape::Ball {
@@ -144,13 +142,18 @@ fn random_sphere(rng: &mut SplitRng, centre: Vector3<f64>, planar: bool, i: usiz
     )
 }
 
-/// `q` moved by up to ±0.05 m / ±0.1 rad per coordinate, kept in the limits.
+/// `q` moved by up to ±0.05 m (platform x, y) / ±0.1 (other coordinates,
+/// rad or m) and clamped to the joint and steering limits.
 fn perturbed(robot: &MobileManipulator, q: &[f64], rng: &mut SplitRng) -> Vec<f64> {
     let mut out = q.to_vec();
     let pd = robot.platform().posture_dim();
     for (i, v) in out.iter_mut().enumerate() {
         let step = if pd == 3 && i < 2 { 0.05 } else { 0.1 };
         *v += rng.uniform(-step, step);
+    }
+    let (so, l) = (robot.steering_offset(), robot.platform().limits());
+    for (s, (lo, hi)) in l.steering_min.iter().zip(&l.steering_max).enumerate() {
+        out[so + s] = out[so + s].clamp(*lo, *hi);
     }
     let ao = robot.arm_offset();
     for (j, joint) in robot.arm().joints().iter().enumerate() {
@@ -175,17 +178,12 @@ pub fn cycle_bench(
     let (nominal, obstacles, states) = match set {
         StateSet::Saturated => {
             let nominal = random_configuration(robot, &mut rng);
+            // On a ring of 0.8–2 m around the origin.
             let obstacles: Vec<Obstacle> = (0..n_obstacles)
                 .map(|i| {
                     let (r, a) = (rng.uniform(0.8, 2.0), rng.uniform(-3.1, 3.1));
                     let z = if planar { 0.0 } else { rng.uniform(0.2, 1.4) };
-                    Obstacle::new(
-                        format!("sphere{i}"),
-                        ObstacleShape::Ball {
-                            radius: rng.uniform(0.05, 0.15),
-                        },
-                        crate::math::transform_from_xyz_rpy([r * a.cos(), r * a.sin(), z], [0.0; 3]),
-                    )
+                    sphere(&mut rng, i, [r * a.cos(), r * a.sin(), z])
                 })
                 .collect();
             let states = (0..n_states).map(|_| random_configuration(robot, &mut rng)).collect();
@@ -210,7 +208,10 @@ pub fn cycle_bench(
                         "could not place the obstacles 0.08–0.5 m from the robot",
                     ));
                 }
-                let o = random_sphere(&mut rng, base, planar, obstacles.len());
+                // In the box ±1.2 m around the platform, 0.1–1.4 m high.
+                let z = if planar { 0.0 } else { rng.uniform(0.1, 1.4) };
+                let p = [base.x + rng.uniform(-1.2, 1.2), base.y + rng.uniform(-1.2, 1.2), z];
+                let o = sphere(&mut rng, obstacles.len(), p);
                 let mut world = CollisionWorld::new(robot, vec![o.clone()])?;
                 let d = obstacle_clearance(&mut world, &mut kin, &nominal)?;
                 if (0.08..=0.5).contains(&d) {
