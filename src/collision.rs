@@ -251,7 +251,8 @@ pub struct DistanceReport {
     pub point_other: Vector3<f64>,
     /// Unit normal from the other shape to the robot body.
     pub normal: Vector3<f64>,
-    /// `ḋ = row · η + offset`: row (length Δm).
+    /// `ḋ = row · η + offset`: row (length Δm); zero when the distance
+    /// exceeds the world's cutoff ([`CollisionWorld::set_cutoff`]).
     pub row: Vec<f64>,
     /// `ḋ = row · η + offset`: offset (m/s), `−nᵀ v_o`.
     pub offset: f64,
