@@ -12,7 +12,7 @@ mod tracking;
 pub mod transverse;
 
 pub use decomposed::{DecomposedController, DecomposedSettings, HeadingLaw, PlatformPlanner};
-pub use pinv::{PinvController, PinvSettings, PseudoInverse};
+pub use pinv::{PinvController, PinvSettings, PseudoInverse, SINGULAR_FALLBACK_MU};
 pub use qp::{
     AccelerationLimit, JointLimitDamper, ObstacleDamper, QpController, QpSettings, SolverSettings, VelocityBounds,
     WheelSpeedLimits,
