@@ -801,3 +801,32 @@ fn steering_limits_damp_the_steering_rate() {
     let cmd = qp.last_command();
     assert!(cmd.u[zeta] <= expected + 1e-6 && cmd.u[zeta].abs() <= 1.0 + 1e-6);
 }
+
+#[test]
+fn time_limit_applies_per_solve_not_to_the_solver_lifetime() {
+    // 4800 Clarabel solves take far longer than 10 ms in all; if Clarabel
+    // added up the time of earlier solves (it adds its setup time, once),
+    // nearly every later cycle would stop with MaxTime and fall back. A few
+    // are tolerated: a single solve can be preempted on a shared machine.
+    let s = scenario("qp_q2_obstacle.toml");
+    let mut settings = s.qp_settings().unwrap();
+    settings.solver.unconstrained_check = false;
+    settings.solver.time_limit = 0.01;
+    let mut qp = s.qp_controller_with(settings).unwrap();
+    let mut q = s.q0.clone();
+    let mut next = q.clone();
+    let started = std::time::Instant::now();
+    let mut not_solved = 0;
+    for k in 0..4800 {
+        let cmd = qp.control(&q, k as f64 * 0.01).unwrap().clone();
+        assert!(qp.clarabel_called());
+        not_solved += usize::from(cmd.status != ControlStatus::Solved);
+        s.robot.integrate(&q, &cmd.u, 0.01, &mut next).unwrap();
+        q.copy_from_slice(&next);
+    }
+    assert!(
+        started.elapsed().as_secs_f64() > 0.01,
+        "the run must outlast one time limit"
+    );
+    assert!(not_solved <= 3, "{not_solved} of 4800 cycles not solved");
+}

@@ -73,7 +73,8 @@ pub struct SolverSettings {
     pub tol_feas: f64,
     /// Iteration cap.
     pub max_iter: u32,
-    /// Time limit per solve, s (`inf` = none).
+    /// Time limit per solve, s (`inf` = none). Clarabel 0.11 counts its
+    /// one-off setup time (tens of µs) into every solve's time.
     pub time_limit: f64,
     /// Ruiz equilibration. Off by default: with data updates Clarabel keeps
     /// the scaling computed at setup, which would be stale every cycle.
