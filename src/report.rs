@@ -6,8 +6,8 @@
 //! `xi_<c>` / `xi_ref_<c>` (task location and reference), `error_norm`,
 //! `manipulability`, `arm_manipulability`, `min_distance` (m, empty without
 //! obstacles), `min_joint_margin`, `nonholonomic_residual` (m/s), `reference_lateral_velocity` (m/s,
-//! decomposition approach only), `status`,
-//! `cycle_us`. Rows are written as they are produced, so a run that stops on
+//! decomposition approach only), `status`, `solver_iterations` (QP: Clarabel
+//! iterations, empty when the cycle did not call Clarabel), `cycle_us`. Rows are written as they are produced, so a run that stops on
 //! an error keeps its log.
 
 use std::fs::File;
@@ -45,6 +45,7 @@ pub fn csv_header(scenario: &Scenario, xi_names: &[&str]) -> String {
             "nonholonomic_residual",
             "reference_lateral_velocity",
             "status",
+            "solver_iterations",
             "cycle_us",
         ]
         .map(String::from),
@@ -63,7 +64,7 @@ pub fn csv_line(row: &LogRow) -> String {
     let opt = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
     let _ = write!(
         s,
-        ",{},{},{},{},{},{},{},{},{:.3}",
+        ",{},{},{},{},{},{},{},{},{},{:.3}",
         row.error_norm,
         row.manipulability,
         row.arm_manipulability,
@@ -72,6 +73,7 @@ pub fn csv_line(row: &LogRow) -> String {
         row.nonholonomic_residual,
         opt(row.reference_lateral_velocity),
         row.status,
+        row.solver_iterations.map(|n| n.to_string()).unwrap_or_default(),
         row.cycle_us
     );
     s
@@ -231,6 +233,16 @@ pub fn compare_to_dir(scenario: &Scenario, out_dir: &Path) -> Result<Comparison>
             "cycle time p99 [µs]".into(),
             format!("{:.1}", rp.summary.cycle_time_us.p99),
             format!("{:.1}", rq.summary.cycle_time_us.p99),
+        ),
+        (
+            "cycles that called Clarabel".into(),
+            "–".into(),
+            format!("{} of {}", rq.summary.solver_cycles, rq.summary.steps),
+        ),
+        (
+            "cycle time median when Clarabel runs [µs]".into(),
+            "–".into(),
+            opt(rq.summary.solver_cycle_time_us.as_ref().map(|t| t.median), 1),
         ),
         (
             "statuses".into(),

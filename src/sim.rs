@@ -98,6 +98,8 @@ pub struct LogRow {
     pub reference_lateral_velocity: Option<f64>,
     /// Controller status name.
     pub status: &'static str,
+    /// QP: Clarabel iterations when the cycle called Clarabel.
+    pub solver_iterations: Option<u32>,
     /// Wall time of the control cycle at this step, µs.
     pub cycle_us: f64,
 }
@@ -233,20 +235,21 @@ pub fn simulate(
         t: f64,
         u: &mut [f64],
         xr: &mut [f64],
-    ) -> Result<(&'static str, Option<f64>)> {
+    ) -> Result<(&'static str, Option<f64>, Option<u32>)> {
         if !x.is_empty() {
             c.set_state(x);
         }
         let cmd = c.control(q, t)?;
         u.copy_from_slice(&cmd.u);
         xr.copy_from_slice(&cmd.state_rate);
-        Ok((cmd.status.name(), cmd.diagnostics.reference_lateral_velocity))
+        let d = &cmd.diagnostics;
+        Ok((cmd.status.name(), d.reference_lateral_velocity, d.solver_iterations))
     }
 
     for k in 0..=n_steps {
         let t = k as f64 * dt;
         let start = Instant::now();
-        let (status, lateral) = match eval(controller, &q, &x, t, &mut u, &mut xrate) {
+        let (status, lateral, solver_iterations) = match eval(controller, &q, &x, t, &mut u, &mut xrate) {
             Ok(s) => s,
             Err(e) => return Ok(SimOutcome { rows, error: Some(e) }),
         };
@@ -265,6 +268,7 @@ pub fn simulate(
             nonholonomic_residual: last_residual,
             reference_lateral_velocity: lateral,
             status,
+            solver_iterations,
             cycle_us,
         };
         if let Err(e) = monitor.fill(&q, t, &mut row) {
@@ -380,6 +384,10 @@ pub struct Summary {
     pub status_counts: BTreeMap<String, usize>,
     /// Control-cycle wall times, µs.
     pub cycle_time_us: CycleTimes,
+    /// QP: number of logged cycles that called Clarabel.
+    pub solver_cycles: usize,
+    /// QP: wall times of those cycles, µs (null when none).
+    pub solver_cycle_time_us: Option<CycleTimes>,
     /// Final configuration.
     pub final_q: Vec<f64>,
     /// Why the run stopped early (null when it completed).
@@ -402,6 +410,17 @@ impl Summary {
         let n = rows.len().max(1) as f64;
         let mut times: Vec<f64> = rows.iter().map(|r| r.cycle_us).collect();
         times.sort_by(f64::total_cmp);
+        let mut solver_times: Vec<f64> = rows
+            .iter()
+            .filter(|r| r.solver_iterations.is_some())
+            .map(|r| r.cycle_us)
+            .collect();
+        solver_times.sort_by(f64::total_cmp);
+        let cycle_times = |t: &[f64]| CycleTimes {
+            median: percentile(t, 0.5),
+            p99: percentile(t, 0.99),
+            max: t.last().copied().unwrap_or(f64::NAN),
+        };
         let mut status_counts = BTreeMap::new();
         for r in rows {
             *status_counts.entry(r.status.to_string()).or_insert(0) += 1;
@@ -424,11 +443,9 @@ impl Summary {
             arm_manipulability_mean: rows.iter().map(|r| r.arm_manipulability).sum::<f64>() / n,
             arm_manipulability_min: fold(&|r| r.arm_manipulability, f64::INFINITY, f64::min),
             status_counts,
-            cycle_time_us: CycleTimes {
-                median: percentile(&times, 0.5),
-                p99: percentile(&times, 0.99),
-                max: times.last().copied().unwrap_or(f64::NAN),
-            },
+            cycle_time_us: cycle_times(&times),
+            solver_cycles: solver_times.len(),
+            solver_cycle_time_us: (!solver_times.is_empty()).then(|| cycle_times(&solver_times)),
             final_q: rows.last().map_or_else(Vec::new, |r| r.q.clone()),
             error: error.map(|e| e.to_string()),
         }

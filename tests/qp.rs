@@ -830,3 +830,27 @@ fn time_limit_applies_per_solve_not_to_the_solver_lifetime() {
     );
     assert!(not_solved <= 3, "{not_solved} of 4800 cycles not solved");
 }
+
+#[test]
+fn logs_and_summaries_count_the_cycles_that_call_clarabel() {
+    let s = scenario("qp_q2_obstacle.toml");
+    let task = s.task.clone();
+    let run = |c: &mut dyn Controller| {
+        let mut m = s.monitor().unwrap();
+        let out = simulate(c, &mut m, &s.q0, &s.simulation, &mut |_| {}).unwrap();
+        let summary = tandem::sim::Summary::from_rows(&s.name, c.name(), &task, &out.rows, None);
+        (out.rows, summary)
+    };
+    let (rows, summary) = run(&mut s.qp_controller().unwrap());
+    let called = rows.iter().filter(|r| r.solver_iterations.is_some()).count();
+    assert!(called > 0 && called < rows.len(), "{called} of {}", rows.len());
+    assert_eq!(summary.solver_cycles, called);
+    assert!(summary.solver_cycle_time_us.is_some());
+    assert!(rows.iter().filter_map(|r| r.solver_iterations).all(|n| n >= 1));
+    let (rows, summary) = run(&mut qp_with(&s, false, None));
+    assert!(rows.iter().all(|r| r.solver_iterations.is_some()));
+    assert_eq!(summary.solver_cycles, rows.len());
+    let (rows, summary) = run(&mut s.pinv_controller().unwrap());
+    assert!(rows.iter().all(|r| r.solver_iterations.is_none()));
+    assert_eq!((summary.solver_cycles, summary.solver_cycle_time_us), (0, None));
+}

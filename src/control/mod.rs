@@ -102,6 +102,9 @@ pub struct Diagnostics {
     /// Decomposition approach: lateral body velocity ν_{r,y} of the platform
     /// reference (m/s; 0 iff admissible for a unicycle).
     pub reference_lateral_velocity: Option<f64>,
+    /// QP: Clarabel's iterations, when the cycle called Clarabel (`None`
+    /// when the closed form was the solution, and for the other laws).
+    pub solver_iterations: Option<u32>,
 }
 
 /// The output of a control cycle.

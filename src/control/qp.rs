@@ -1005,6 +1005,7 @@ impl QpController {
         self.u_prev.copy_from_slice(&self.cmd.u);
         self.cmd.status = status;
         self.cmd.diagnostics = self.tr.diagnostics(p);
+        self.cmd.diagnostics.solver_iterations = self.clarabel_called.then_some(self.iterations);
         Ok(())
     }
 

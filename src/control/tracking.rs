@@ -127,6 +127,7 @@ impl Tracking {
             min_distance: self.world.as_ref().and_then(|w| w.min_distance()),
             criterion,
             reference_lateral_velocity: None,
+            solver_iterations: None,
         }
     }
 
