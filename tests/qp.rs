@@ -181,13 +181,10 @@ fn persistent_solver_equals_a_fresh_one_over_a_trajectory() {
     use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver};
     let s = scenario("qp_q2_obstacle.toml");
     let mut qp = qp_with(&s, false, None);
-    let mut q = s.q0.clone();
-    let mut next = q.clone();
     let mut worst: f64 = 0.0;
     let mut binding = 0;
-    for k in 0..2400 {
-        let t = k as f64 * 0.01;
-        let u = qp.control(&q, t).unwrap().u.clone();
+    drive(&s, 2400, 0.01, |_, t, q| {
+        let u = qp.control(q, t).unwrap().u.clone();
         assert!(qp.clarabel_called());
         binding += qp.binding_dampers();
         let cp = qp.clarabel_problem();
@@ -205,9 +202,8 @@ fn persistent_solver_equals_a_fresh_one_over_a_trajectory() {
             .map(|((x, y), o)| (x - (o + y)).abs())
             .fold(0.0, f64::max);
         worst = worst.max(d);
-        s.robot.integrate(&q, &u, 0.01, &mut next).unwrap();
-        q.copy_from_slice(&next);
-    }
+        u
+    });
     assert!(worst <= 1e-7, "persistent vs fresh: {worst:e}");
     assert!(binding > 0, "the trajectory must exercise binding damper rows");
 }
@@ -264,13 +260,10 @@ fn condensed_soft_qp_equals_the_spec_slack_form_with_binding_rows() {
         let s = scenario(file);
         assert!(s.qp_settings().unwrap().soft_task);
         let mut qp = qp_with(&s, false, Some(1e-10));
-        let mut q = s.q0.clone();
-        let mut next = q.clone();
         let (mut worst, mut compared, mut binding): (f64, usize, usize) = (0.0, 0, 0);
         let steps = (s.simulation.duration / s.simulation.dt) as usize;
-        for k in 0..steps {
-            let t = k as f64 * s.simulation.dt;
-            let cmd = qp.control(&q, t).unwrap().clone();
+        drive(&s, steps, s.simulation.dt, |k, t, q| {
+            let cmd = qp.control(q, t).unwrap().clone();
             if k % 10 == 0 && cmd.status == ControlStatus::Solved {
                 let (u, status) = spec_soft_qp(&qp, 1e-10);
                 assert_eq!(status, clarabel::solver::SolverStatus::Solved);
@@ -279,9 +272,8 @@ fn condensed_soft_qp_equals_the_spec_slack_form_with_binding_rows() {
                 compared += 1;
                 binding += usize::from(qp.max_violation() > -1e-6);
             }
-            s.robot.integrate(&q, &cmd.u, s.simulation.dt, &mut next).unwrap();
-            q.copy_from_slice(&next);
-        }
+            cmd.u
+        });
         assert!(compared > 10, "{file}: {compared} comparisons");
         assert!(binding > 0, "{file}: no comparison with a binding row");
         assert!(worst <= 1e-6, "{file}: condensed vs slack form {worst:e}");
@@ -304,14 +296,11 @@ fn unconstrained_check_changes_nothing_but_skips_clarabel() {
         // in u, while the closed form is exact.
         let mut with_check = qp_with(&s, true, Some(1e-9));
         let mut always = qp_with(&s, false, Some(1e-9));
-        let mut q = s.q0.clone();
-        let mut next = q.clone();
         let (mut worst, mut skipped, mut called): (f64, usize, usize) = (0.0, 0, 0);
         let steps = (s.simulation.duration / s.simulation.dt) as usize;
-        for k in 0..steps {
-            let t = k as f64 * s.simulation.dt;
-            let a = with_check.control(&q, t).unwrap().clone();
-            let b = always.control(&q, t).unwrap();
+        drive(&s, steps, s.simulation.dt, |k, t, q| {
+            let a = with_check.control(q, t).unwrap().clone();
+            let b = always.control(q, t).unwrap();
             assert_eq!(a.status, b.status, "{file} step {k}");
             if with_check.clarabel_called() {
                 called += 1;
@@ -321,9 +310,8 @@ fn unconstrained_check_changes_nothing_but_skips_clarabel() {
             }
             let d = a.u.iter().zip(&b.u).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
             worst = worst.max(d);
-            s.robot.integrate(&q, &a.u, s.simulation.dt, &mut next).unwrap();
-            q.copy_from_slice(&next);
-        }
+            a.u
+        });
         assert!(skipped > 0, "{file}: the check never applied");
         assert!(
             worst <= 1e-7,
@@ -813,17 +801,14 @@ fn time_limit_applies_per_solve_not_to_the_solver_lifetime() {
     settings.solver.unconstrained_check = false;
     settings.solver.time_limit = 0.01;
     let mut qp = s.qp_controller_with(settings).unwrap();
-    let mut q = s.q0.clone();
-    let mut next = q.clone();
     let started = std::time::Instant::now();
     let mut not_solved = 0;
-    for k in 0..4800 {
-        let cmd = qp.control(&q, k as f64 * 0.01).unwrap().clone();
+    drive(&s, 4800, 0.01, |_, t, q| {
+        let cmd = qp.control(q, t).unwrap().clone();
         assert!(qp.clarabel_called());
         not_solved += usize::from(cmd.status != ControlStatus::Solved);
-        s.robot.integrate(&q, &cmd.u, 0.01, &mut next).unwrap();
-        q.copy_from_slice(&next);
-    }
+        cmd.u
+    });
     assert!(
         started.elapsed().as_secs_f64() > 0.01,
         "the run must outlast one time limit"

@@ -252,3 +252,21 @@ pub fn line_reference() -> tandem::trajectory::Reference {
         },
     }
 }
+
+/// Drives the scenario's robot in closed loop from q0 for `steps` steps of
+/// `dt` (exact ZOH integration): `step(k, t, q)` returns the command at
+/// (q, t = k dt).
+pub fn drive(
+    s: &tandem::problem::Scenario,
+    steps: usize,
+    dt: f64,
+    mut step: impl FnMut(usize, f64, &[f64]) -> Vec<f64>,
+) {
+    let mut q = s.q0.clone();
+    let mut next = q.clone();
+    for k in 0..steps {
+        let u = step(k, k as f64 * dt, &q);
+        s.robot.integrate(&q, &u, dt, &mut next).unwrap();
+        q.copy_from_slice(&next);
+    }
+}
