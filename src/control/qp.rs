@@ -934,21 +934,19 @@ impl QpController {
     /// `max_r (G_r u − h_r)` for the current command, and the binding count.
     fn check_rows(&mut self) -> f64 {
         let n_u = self.u_prev.len();
+        let mut worst = f64::NEG_INFINITY;
         self.binding_dampers = 0;
         for (r, row) in self.rows.iter().enumerate() {
             let g = &self.g[r * n_u..(r + 1) * n_u];
             let lhs: f64 = g.iter().zip(&self.cmd.u).map(|(a, b)| a * b).sum();
             let viol = lhs - self.h[r];
+            worst = worst.max(viol);
             let damper = matches!(row, Row::Box { .. } | Row::Obstacle { .. }) && self.damper_tight[r];
             if damper && g.iter().any(|v| *v != 0.0) && viol.abs() <= ROW_TOLERANCE {
                 self.binding_dampers += 1;
             }
         }
-        if self.rows.is_empty() {
-            0.0
-        } else {
-            self.row_violation(&self.cmd.u)
-        }
+        if self.rows.is_empty() { 0.0 } else { worst }
     }
 
     fn accept(&mut self, status: SolverStatus) -> bool {
