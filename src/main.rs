@@ -237,7 +237,7 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
     let mut times = [(); 3].map(|_| Vec::with_capacity(cycles));
     let mut allocations = [0usize; 3];
     let (mut iters, mut solver_times) = (Vec::with_capacity(cycles), Vec::with_capacity(cycles));
-    let (mut called, mut active) = (0usize, 0usize);
+    let (mut called, mut active, mut working) = (0usize, 0usize, 0usize);
     for k in 0..cycles {
         let q = &b.states[k % b.states.len()];
         for (i, (t, a)) in times.iter_mut().zip(&mut allocations).enumerate() {
@@ -254,6 +254,9 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
             if i == 1 && b.qp.clarabel_called() {
                 called += 1;
                 solver_times.push(dt);
+            }
+            if i == 1 && matches!(b.qp.solved_by(), tandem::control::SolvedBy::WorkingSet { .. }) {
+                working += 1;
             }
             if i == 1 && b.qp.active_dampers() > 0 {
                 active += 1;
@@ -278,6 +281,7 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
         "ratio_median": median(&sq) / median(&sp),
         "ratio_every_cycle_median": median(&se) / median(&sp),
         "qp_solver_fraction": called as f64 / cycles as f64,
+        "qp_working_set_fraction": working as f64 / cycles as f64,
         "qp_active_damper_fraction": active as f64 / cycles as f64,
         "qp_solver_cycle_us": if solver_times.is_empty() { serde_json::Value::Null } else { stats(solver_times) },
         "qp_iterations_median": stats(iters)["median"],

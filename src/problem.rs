@@ -380,6 +380,9 @@ pub struct SolverSpec {
     /// Skip Clarabel when the closed-form minimiser without inequalities
     /// satisfies every row (default true; it is then the exact solution).
     pub unconstrained_check: Option<bool>,
+    /// Working-set candidates tried before calling Clarabel when the closed
+    /// form violates a row (default 10; 0 = none).
+    pub working_set_guesses: Option<u32>,
 }
 
 /// `[controller]`.
@@ -1026,6 +1029,9 @@ impl Scenario {
             }
             if let Some(c) = sv.unconstrained_check {
                 s.solver.unconstrained_check = c;
+            }
+            if let Some(g) = sv.working_set_guesses {
+                s.solver.working_set_guesses = g;
             }
         }
         Ok(s)

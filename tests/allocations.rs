@@ -141,26 +141,31 @@ fn pseudo_inverse_and_decomposed_control_cycles_do_not_allocate() {
 fn qp_control_cycle_allocations() {
     let s = tandem::problem::Scenario::from_file(problems_dir().join("..").join("qp_q2_obstacle.toml")).unwrap();
     use tandem::control::Controller;
-    // (allocations, cycles that called Clarabel) over the whole 24 s run.
-    let run = |check: bool| {
+    // (allocations, cycles that called Clarabel, cycles solved by the
+    // working-set check) over the whole 24 s run.
+    let run = |check: bool, guesses: u32| {
         let mut settings = s.qp_settings().unwrap();
         settings.solver.unconstrained_check = check;
+        settings.solver.working_set_guesses = guesses;
         let mut c = s.qp_controller_with(settings).unwrap();
         let mut q = s.q0.clone();
         let mut next = q.clone();
         c.control(&q, 0.0).unwrap();
-        let mut called = 0;
+        let (mut called, mut working) = (0, 0);
         let before = allocations();
         for k in 0..2400 {
             let cmd = c.control(&q, k as f64 * 0.01).unwrap();
             s.robot.integrate(&q, &cmd.u, 0.01, &mut next).unwrap();
             q.copy_from_slice(&next);
             called += usize::from(c.clarabel_called());
+            working += usize::from(matches!(c.solved_by(), tandem::control::SolvedBy::WorkingSet { .. }));
         }
-        (allocations() - before, called)
+        (allocations() - before, called, working)
     };
-    let (with_check, called) = run(true);
-    let (always, called_always) = run(false);
+    let (checks, called_checks, working) = run(true, 10);
+    assert!(working > 0, "the working-set check never applied");
+    let (with_check, called, _) = run(true, 0);
+    let (always, called_always, _) = run(false, 0);
     assert_eq!(called_always, 2400);
     assert!(called > 0 && called < 2400, "{called} of 2400 cycles called Clarabel");
     // Clarabel's own per-solve allocations (its internal timers), measured on
@@ -199,5 +204,10 @@ fn qp_control_cycle_allocations() {
         with_check,
         called * per_solve,
         "2400 QP cycles ({called} solves) allocated {with_check} times; Clarabel alone {per_solve} per solve"
+    );
+    assert_eq!(
+        checks,
+        called_checks * per_solve,
+        "with the working-set check: {checks} allocations, {called_checks} Clarabel calls"
     );
 }

@@ -10,6 +10,7 @@ use proptest::prelude::{ProptestConfig, Strategy, prop_assert, proptest};
 use tandem::collision::{Obstacle, ObstacleShape};
 use tandem::control::{
     ControlStatus, Controller, Fallback, ObstacleDamper, PinvController, PinvSettings, QpController, QpSettings,
+    SolvedBy,
 };
 use tandem::criteria::{Criterion, CriterionKind};
 use tandem::problem::Scenario;
@@ -280,45 +281,128 @@ fn condensed_soft_qp_equals_the_spec_slack_form_with_binding_rows() {
     }
 }
 
+/// The QP's cost at u, `½uᵀQu + cᵀη (+ ½λ_δ‖b − J̄η‖² when soft)`, and
+/// `½dᵀHd` with its Hessian H (`Q`, or `Q + λ_δJ̄ᵀJ̄` when soft).
+fn qp_cost(qp: &QpController, u: &[f64], d: &[f64]) -> (f64, f64) {
+    let tr = qp.tracking();
+    let (j, b, c) = (tr.task_jacobian(), tr.velocity_reference(), tr.criterion_gradient());
+    let st = qp.settings();
+    let lambda = if st.soft_task { st.slack_weight } else { 0.0 };
+    let mut cost = 0.0;
+    let mut curv = 0.0;
+    for i in 0..u.len() {
+        cost += 0.5 * st.weights[i] * u[i] * u[i];
+        curv += 0.5 * st.weights[i] * d[i] * d[i];
+    }
+    cost += c.iter().zip(u).map(|(a, b)| a * b).sum::<f64>();
+    for r in 0..j.nrows() {
+        let ju: f64 = (0..j.ncols()).map(|k| j[(r, k)] * u[k]).sum();
+        let jd: f64 = (0..j.ncols()).map(|k| j[(r, k)] * d[k]).sum();
+        cost += 0.5 * lambda * (b[r] - ju).powi(2);
+        curv += 0.5 * lambda * jd * jd;
+    }
+    (cost, curv)
+}
+
 #[test]
-fn unconstrained_check_changes_nothing_but_skips_clarabel() {
-    // With the check on, cycles whose closed-form minimiser is feasible skip
-    // Clarabel; the commands must equal those of a controller that always
-    // calls Clarabel.
-    for file in [
-        "qp_q2_obstacle.toml",
-        "qp_q0_equivalence.toml",
-        "s2_omni_circle_qp.toml",
+fn closed_form_and_working_set_checks_change_nothing_but_skip_clarabel() {
+    // With the checks on, cycles whose closed-form minimiser is feasible, or
+    // whose working-set candidate satisfies the KKT conditions, skip
+    // Clarabel. Each such command must be feasible and at least as good as
+    // the command of a controller that always calls Clarabel, by the margin
+    // strong convexity gives the minimiser u* over any feasible u:
+    // f(u) − f(u*) ≥ ½(u − u*)ᵀH(u − u*). The second field: the file's QP
+    // binds rows, so the working-set path must have produced some commands.
+    // The last case is Q2 with the hard task: K is then Q⁻¹ projected onto
+    // the null space of J̄ (the redundant directions of the PMM-2R).
+    for (file, binds, hard) in [
+        ("qp_q2_obstacle.toml", true, false),
+        ("qp_q0_equivalence.toml", false, false),
+        ("s2_omni_circle_qp.toml", false, false),
+        ("qp_q2b_dampers_only.toml", true, false),
+        ("qp_q3_manipulability.toml", true, false),
+        ("s1_whiteboard_qp.toml", true, false),
+        ("qp_q2_obstacle.toml", true, true),
     ] {
         let s = scenario(file);
-        assert!(s.qp_settings().unwrap().solver.unconstrained_check);
-        // Tight tolerances: Clarabel's default 1e−8 stopping test leaves ~1e−6
-        // in u, while the closed form is exact.
-        let mut with_check = qp_with(&s, true, Some(1e-9));
-        let mut always = qp_with(&s, false, Some(1e-9));
-        let (mut worst, mut skipped, mut called): (f64, usize, usize) = (0.0, 0, 0);
+        let solver = s.qp_settings().unwrap().solver;
+        assert!(solver.unconstrained_check && solver.working_set_guesses > 0);
+        let build = |check: bool| {
+            let mut settings = s.qp_settings().unwrap();
+            settings.solver.unconstrained_check = check;
+            settings.solver.tol_gap_abs = 1e-9;
+            settings.solver.tol_gap_rel = 1e-9;
+            settings.solver.tol_feas = 1e-9;
+            if hard {
+                settings.soft_task = false;
+            }
+            s.qp_controller_with(settings).unwrap()
+        };
+        let mut with_check = build(true);
+        let mut always = build(false);
+        let file = if hard {
+            format!("{file} (hard)")
+        } else {
+            file.to_string()
+        };
+        let (mut worst, mut worst_margin, mut close) = (0.0_f64, f64::NEG_INFINITY, 0);
+        let (mut closed, mut working, mut called) = (0, 0, 0);
         let steps = (s.simulation.duration / s.simulation.dt) as usize;
         drive(&s, steps, s.simulation.dt, |k, t, q| {
             let a = with_check.control(q, t).unwrap().clone();
-            let b = always.control(q, t).unwrap();
+            let b = always.control(q, t).unwrap().clone();
             assert_eq!(a.status, b.status, "{file} step {k}");
-            if with_check.clarabel_called() {
-                called += 1;
-            } else {
-                skipped += 1;
-                assert_eq!(with_check.iterations(), 0);
+            assert_eq!(always.solved_by(), SolvedBy::Clarabel);
+            match with_check.solved_by() {
+                SolvedBy::ClosedForm => closed += 1,
+                SolvedBy::WorkingSet { rows } => {
+                    assert!(rows > 0);
+                    working += 1;
+                }
+                SolvedBy::Clarabel => called += 1,
             }
-            let d = a.u.iter().zip(&b.u).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+            assert_eq!(
+                with_check.clarabel_called(),
+                with_check.solved_by() == SolvedBy::Clarabel
+            );
+            let diff: Vec<f64> = a.u.iter().zip(&b.u).map(|(x, y)| y - x).collect();
+            let d = diff.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
             worst = worst.max(d);
+            close += usize::from(d <= 1e-7);
+            if !with_check.clarabel_called() {
+                assert_eq!(a.status, ControlStatus::Solved);
+                assert_eq!(with_check.iterations(), 0);
+                assert!(with_check.max_violation() <= 1e-9, "{file} step {k}");
+                assert!(always.max_violation() <= 1e-7, "{file} step {k}");
+                let (fa, _) = qp_cost(&with_check, &a.u, &diff);
+                let (fb, curv) = qp_cost(&with_check, &b.u, &diff);
+                // Clarabel's command may violate rows by ~1e−9, which can put
+                // its cost below the minimum by about that much times the
+                // multipliers; the tolerance is relative to the cost.
+                let margin = curv - (fb - fa);
+                worst_margin = worst_margin.max(margin / (1.0 + fa.abs()));
+                assert!(
+                    margin <= 1e-9 * (1.0 + fa.abs()),
+                    "{file} step {k}: ½ΔᵀHΔ = {curv:e} > f(Clarabel) − f(check) = {:e}",
+                    fb - fa
+                );
+            }
             a.u
         });
-        assert!(skipped > 0, "{file}: the check never applied");
-        assert!(
-            worst <= 1e-7,
-            "{file}: check on vs off {worst:e} ({skipped} skipped, {called} solved)"
+        eprintln!(
+            "{file}: {closed} closed form, {working} working set, {called} Clarabel; max |Δu| {worst:e}, \
+             {close} of {steps} within 1e-7, worst relative margin {worst_margin:e}"
         );
-        if file == "qp_q2_obstacle.toml" {
-            assert!(called > 0, "{file}: the dampers must bind in some cycles");
+        assert!(closed > 0, "{file}: the closed form never applied");
+        if binds {
+            assert!(working > 0, "{file}: the working-set check never applied");
+        }
+        // Without binding rows the closed form is T3 and Clarabel is
+        // accurate: the commands agree outright. (With binding rows and a
+        // cost near 0, Clarabel's absolute gap test stops up to ~1e−5 away
+        // in u, inside the feasible set: Q2b.)
+        if !binds {
+            assert!(worst <= 1e-7, "{file}: checks on vs off {worst:e}");
         }
     }
 }
@@ -720,10 +804,14 @@ fn compare_and_bench_commands() {
         // The forced controller calls Clarabel every cycle.
         assert!(v["qp_iterations_median"].as_f64().unwrap() >= 1.0);
         let fraction = v["qp_solver_fraction"].as_f64().unwrap();
-        assert!((0.0..=1.0).contains(&fraction));
+        let working = v["qp_working_set_fraction"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&fraction) && (0.0..=1.0).contains(&working));
+        assert!(fraction + working <= 1.0);
         if states == "saturated" {
-            // Task errors of metres: the velocity bounds bind, Clarabel runs.
-            assert!(fraction > 0.5, "{fraction}");
+            // Task errors of metres: the velocity bounds bind, so the closed
+            // form is not the solution; Clarabel or the working set is.
+            assert!(fraction + working > 0.5, "{fraction} + {working}");
+            assert!(fraction > 0.0, "random states: some need Clarabel");
             assert!(v["qp_solver_cycle_us"]["median"].as_f64().unwrap() > 0.0);
         }
         for c in ["pinv", "qp", "qp_every_cycle"] {
@@ -826,7 +914,10 @@ fn logs_and_summaries_count_the_cycles_that_call_clarabel() {
         let summary = tandem::sim::Summary::from_rows(&s.name, c.name(), &task, &out.rows, None);
         (out.rows, summary)
     };
-    let (rows, summary) = run(&mut s.qp_controller().unwrap());
+    // Without working-set guesses, so that Q2's binding cycles call Clarabel.
+    let mut settings = s.qp_settings().unwrap();
+    settings.solver.working_set_guesses = 0;
+    let (rows, summary) = run(&mut s.qp_controller_with(settings).unwrap());
     let called = rows.iter().filter(|r| r.solver_iterations.is_some()).count();
     assert!(called > 0 && called < rows.len(), "{called} of {}", rows.len());
     assert_eq!(summary.solver_cycles, called);

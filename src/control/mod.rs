@@ -14,8 +14,8 @@ pub mod transverse;
 pub use decomposed::{DecomposedController, DecomposedSettings, HeadingLaw, PlatformPlanner};
 pub use pinv::{PinvController, PinvSettings, PseudoInverse, SINGULAR_FALLBACK_MU};
 pub use qp::{
-    AccelerationLimit, JointLimitDamper, ObstacleDamper, QpController, QpSettings, SolverSettings, VelocityBounds,
-    WheelSpeedLimits,
+    AccelerationLimit, JointLimitDamper, ObstacleDamper, QpController, QpSettings, SolvedBy, SolverSettings,
+    VelocityBounds, WheelSpeedLimits,
 };
 pub use tracking::{EXACT_DISTANCE_REACH, Tracking};
 

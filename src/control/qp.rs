@@ -40,6 +40,24 @@
 //! zero multipliers) and Clarabel is not called that cycle
 //! ([`QpController::iterations`] is then 0).
 //!
+//! Working-set check (with the unconstrained check, up to
+//! [`SolverSettings::working_set_guesses`] candidates): when the closed form
+//! violates a row, the rows that were active in the previous cycle's solution
+//! (or, without any, the rows the closed form violates) are held as
+//! equalities and the equality-constrained minimiser is computed in closed
+//! form, `(G_W K G_Wᵀ)λ = G_W u₀ − h_W`, `u = u₀ − K G_Wᵀλ`, with
+//! `K = Q⁻¹ − Q⁻¹J̄ᵀ(J̄Q⁻¹J̄ᵀ + μ²I)⁻¹J̄Q⁻¹` (μ² = 0 hard, 1/λ_δ soft). If
+//! λ ≥ 0 and every row holds (to 1e−9 relative), the KKT conditions hold and,
+//! H being positive definite, u is the QP's unique minimiser: Clarabel is not
+//! called. Otherwise the working set is corrected as in a primal active-set
+//! method (drop the most negative multiplier, else add the most violated
+//! row) and the next candidate is tried; when none is accepted, Clarabel
+//! solves the QP. In a control loop the active set rarely changes from one
+//! cycle to the next, so the first candidate is usually the solution: an
+//! interior-point solver such as Clarabel cannot be warm-started, this check
+//! is the warm start. [`QpController::solved_by`] says which path produced
+//! the command.
+//!
 //! Status and fallback: `Solved`; `AlmostSolved` when the returned u satisfies
 //! every row to 1e−6; otherwise the soft-task QP (when the primary one is
 //! hard), then the damped pseudo-inverse law without inequalities scaled into
@@ -48,7 +66,7 @@
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
-use nalgebra::{DMatrix, Vector6};
+use nalgebra::{Cholesky, Const, DMatrix, Vector6};
 
 use super::tracking::{Tracking, weighted_padded_gram};
 use super::{Command, ControlStatus, Controller, Fallback};
@@ -58,6 +76,9 @@ use crate::error::{Error, Result};
 use crate::model::MobileManipulator;
 use crate::task::Task;
 use crate::trajectory::Reference;
+
+mod working_set;
+use working_set::WorkingSet;
 
 /// Tolerance on an inequality row for a solution to count as feasible.
 pub const ROW_TOLERANCE: f64 = 1e-6;
@@ -87,6 +108,12 @@ pub struct SolverSettings {
     /// exact QP solution; see the module docs). Default on; off forces a
     /// Clarabel solve every cycle.
     pub unconstrained_check: bool,
+    /// With the unconstrained check on: the number of working-set candidates
+    /// tried before calling Clarabel when the closed-form minimiser violates
+    /// a row (see the module docs). Each is accepted only when it satisfies
+    /// the QP's KKT conditions. Default 10; 0 calls Clarabel whenever the
+    /// closed form is infeasible.
+    pub working_set_guesses: u32,
 }
 
 impl Default for SolverSettings {
@@ -100,6 +127,7 @@ impl Default for SolverSettings {
             equilibrate: false,
             iterative_refinement: false,
             unconstrained_check: true,
+            working_set_guesses: 10,
         }
     }
 }
@@ -398,6 +426,22 @@ fn status_name(s: SolverStatus) -> &'static str {
     }
 }
 
+/// What produced the last cycle's command (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SolvedBy {
+    /// The closed-form minimiser without inequalities satisfied every row.
+    ClosedForm,
+    /// A working-set candidate satisfied the KKT conditions; `rows` rows
+    /// held with equality.
+    WorkingSet {
+        /// Size of the working set.
+        rows: usize,
+    },
+    /// Clarabel was called (and, when the status is a fallback, the chain
+    /// of fallbacks after it).
+    Clarabel,
+}
+
 /// The QP controller of SPEC §7 as a [`Controller`].
 #[derive(Debug)]
 pub struct QpController {
@@ -414,6 +458,7 @@ pub struct QpController {
     u0: Vec<f64>,
     /// Clarabel was called in the last cycle.
     clarabel_called: bool,
+    solved_by: SolvedBy,
     primary: Problem,
     soft: Option<Problem>,
     u_prev: Vec<f64>,
@@ -423,6 +468,11 @@ pub struct QpController {
     damper_tight: Vec<bool>,
     /// Pair indices, sorted by distance each cycle when rows are capped.
     pair_order: Vec<usize>,
+    /// Index of the first obstacle row (they come last).
+    first_obstacle_row: usize,
+    /// Cholesky factor of the Gram matrix of the last closed form.
+    gram: Option<Cholesky<f64, Const<6>>>,
+    working_set: WorkingSet,
     iterations: u32,
     max_violation: f64,
     active_dampers: usize,
@@ -489,6 +539,7 @@ impl QpController {
             }
         }
         let n_pairs = world.as_ref().map_or(0, |w| w.reports().len());
+        let first_obstacle_row = rows.len();
         if let Some(o) = &settings.obstacles {
             let n = o.max_rows.map_or(n_pairs, |k| k.min(n_pairs));
             rows.extend((0..n).map(|slot| Row::Obstacle { slot }));
@@ -595,6 +646,7 @@ impl QpController {
             a_dense: vec![0.0; (m + n_in) * n_u],
             u0: vec![0.0; n_u],
             clarabel_called: false,
+            solved_by: SolvedBy::Clarabel,
             rows,
             primary,
             soft,
@@ -602,6 +654,9 @@ impl QpController {
             wheel_rates: vec![0.0; n_wheels],
             wheel_unit: vec![0.0; dm],
             pair_order: (0..n_pairs).collect(),
+            first_obstacle_row,
+            gram: None,
+            working_set: WorkingSet::new(n_u, n_in, first_obstacle_row + n_pairs),
             damper_tight: vec![false; n_in],
             iterations: 0,
             max_violation: 0.0,
@@ -714,6 +769,11 @@ impl QpController {
         self.clarabel_called
     }
 
+    /// What produced the last cycle's command.
+    pub fn solved_by(&self) -> SolvedBy {
+        self.solved_by
+    }
+
     fn fill_inequalities(&mut self) {
         let robot = self.tr.kin.robot();
         let n_u = self.u_prev.len();
@@ -823,7 +883,8 @@ impl QpController {
         let w = &self.settings.weights;
         let jt = &self.tr.jt;
         let gram = weighted_padded_gram(jt, 0, n_eta, |c| 1.0 / w[c], mu2);
-        let Some(chol) = gram.cholesky() else {
+        self.gram = gram.cholesky();
+        let Some(chol) = self.gram.as_ref() else {
             return false;
         };
         let g = |c: usize| -self.tr.grad[c] / w[c];
@@ -987,17 +1048,29 @@ impl QpController {
 
         let soft = self.settings.soft_task;
         let have_u0 = self.unconstrained(soft);
-        let status = if have_u0 && self.settings.solver.unconstrained_check && self.row_violation(&self.u0) <= 0.0 {
+        let check = have_u0 && self.settings.solver.unconstrained_check;
+        let status = if check && self.row_violation(&self.u0) <= 0.0 {
             self.cmd.u.copy_from_slice(&self.u0);
+            self.working_set.previous.iter_mut().for_each(|v| *v = false);
+            self.solved_by = SolvedBy::ClosedForm;
+            ControlStatus::Solved
+        } else if check && self.working_set_candidate() {
+            self.cmd.u.copy_from_slice(&self.working_set.u);
+            self.solved_by = SolvedBy::WorkingSet {
+                rows: self.working_set.len(),
+            };
             ControlStatus::Solved
         } else {
+            self.solved_by = SolvedBy::Clarabel;
             // The soft closed form exists unless the data are not finite.
             let first = if have_u0 || !soft {
                 self.solve(soft)
             } else {
                 SolverStatus::NumericalError
             };
-            self.first_status(first)
+            let status = self.first_status(first);
+            self.remember_clarabel_active_set(matches!(status, ControlStatus::Solved | ControlStatus::AlmostSolved));
+            status
         };
         self.max_violation = self.check_rows();
         self.u_prev.copy_from_slice(&self.cmd.u);
@@ -1005,6 +1078,71 @@ impl QpController {
         self.cmd.diagnostics = self.tr.diagnostics(p);
         self.cmd.diagnostics.solver_iterations = self.clarabel_called.then_some(self.iterations);
         Ok(())
+    }
+
+    /// Row identity that survives the per-cycle reordering of capped obstacle
+    /// rows: the row index for box and wheel rows, and
+    /// `first_obstacle_row + pair` for obstacle rows.
+    fn row_identity(first_obstacle_row: usize, pair_order: &[usize], capped: bool, r: usize) -> usize {
+        if r < first_obstacle_row {
+            r
+        } else if capped {
+            first_obstacle_row + pair_order[r - first_obstacle_row]
+        } else {
+            r
+        }
+    }
+
+    /// The working-set check (module docs): true when a candidate solves the
+    /// QP; it is then in `self.working_set.u` and its active rows are kept
+    /// for the next cycle. Needs `self.u0` and `self.gram` from the closed
+    /// form of this cycle.
+    fn working_set_candidate(&mut self) -> bool {
+        let attempts = self.settings.solver.working_set_guesses;
+        let Some(chol) = self.gram.as_ref() else {
+            return false;
+        };
+        if attempts == 0 || self.rows.is_empty() {
+            return false;
+        }
+        let jt = &self.tr.jt;
+        self.working_set.set_metric(
+            chol,
+            self.tr.task.dim(),
+            self.tr.grad.len(),
+            |i, c| jt[(i, c)],
+            &self.settings.weights,
+        );
+        let (first, order) = (self.first_obstacle_row, &self.pair_order);
+        let capped = self.settings.obstacles.is_some_and(|o| o.max_rows.is_some());
+        let id = |r: usize| Self::row_identity(first, order, capped, r);
+        self.working_set.start(&self.g, &self.h, &self.u0, id);
+        if self.working_set.solve(&self.g, &self.h, &self.u0, attempts) {
+            self.working_set.remember(id);
+            true
+        } else {
+            false
+        }
+    }
+
+    /// After a Clarabel cycle: the rows of an accepted primary solution whose
+    /// dual exceeds their slack (`z_r > s_r`) start the next cycle's working
+    /// set; any other outcome clears it.
+    fn remember_clarabel_active_set(&mut self, accepted: bool) {
+        let previous = &mut self.working_set.previous;
+        previous.iter_mut().for_each(|v| *v = false);
+        if !accepted || !self.clarabel_called {
+            return;
+        }
+        let p = &self.primary;
+        let skip = if p.soft { 0 } else { self.tr.task.dim() };
+        let (z, s) = (&p.solver.solution.z[skip..], &p.solver.solution.s[skip..]);
+        let capped = self.settings.obstacles.is_some_and(|o| o.max_rows.is_some());
+        for r in 0..self.rows.len() {
+            if z[r] > s[r] {
+                previous[Self::row_identity(self.first_obstacle_row, &self.pair_order, capped, r)] = true;
+            }
+        }
     }
 
     /// The cycle's status after the primary solve returned `first`, running
