@@ -1,9 +1,10 @@
 //! One full control cycle (kinematics, distances, assembly, solve) of the
 //! pseudo-inverse law, of the QP, and of the QP with Clarabel called every
-//! cycle (`qp_every_cycle`: unconstrained check off), for pmm2r and frankie
-//! with 0, 5, 10 and 20 obstacles, on the tracking state set; Frankie with 10
-//! obstacles also on the saturated set (see `tandem::benchmark`). Run with
-//! `cargo bench --bench control_cycle`.
+//! cycle (`qp_every_cycle`: closed-form and working-set checks off), for
+//! pmm2r and frankie with 0, 5, 10 and 20 obstacles, on the tracking state
+//! set; Frankie with 10 obstacles also on the saturated and loop sets (see
+//! `tandem::benchmark`; the loop set's states are replayed in order with
+//! their times). Run with `cargo bench --bench control_cycle`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
@@ -23,30 +24,32 @@ fn control_cycle(c: &mut Criterion) {
         }
     }
     cases.push(("frankie", 10, StateSet::Saturated));
+    cases.push(("frankie", 10, StateSet::Loop));
     for (name, n, set) in cases {
         let r = robot(name);
-        let mut b = cycle_bench(&r, n, 64, 42, set).unwrap();
-        let suffix = format!(
-            "{n}_obstacles{}",
-            if set == StateSet::Saturated { "_saturated" } else { "" }
-        );
+        let n_states = if set == StateSet::Loop { 400 } else { 64 };
+        let mut b = cycle_bench(&r, n, n_states, 42, set).unwrap();
+        let suffix = match set {
+            StateSet::Tracking => format!("{n}_obstacles"),
+            _ => format!("{n}_obstacles_{}", set.name()),
+        };
         let mut k = 0;
         c.bench_function(&format!("{name}/pinv/{suffix}"), |bench| {
             bench.iter(|| {
                 k = (k + 1) % b.states.len();
-                black_box(b.pinv.control(black_box(&b.states[k]), 0.0).unwrap().u[0])
+                black_box(b.pinv.control(black_box(&b.states[k]), b.times[k]).unwrap().u[0])
             })
         });
         c.bench_function(&format!("{name}/qp/{suffix}"), |bench| {
             bench.iter(|| {
                 k = (k + 1) % b.states.len();
-                black_box(b.qp.control(black_box(&b.states[k]), 0.0).unwrap().u[0])
+                black_box(b.qp.control(black_box(&b.states[k]), b.times[k]).unwrap().u[0])
             })
         });
         c.bench_function(&format!("{name}/qp_every_cycle/{suffix}"), |bench| {
             bench.iter(|| {
                 k = (k + 1) % b.states.len();
-                black_box(b.qp_every_cycle.control(black_box(&b.states[k]), 0.0).unwrap().u[0])
+                black_box(b.qp_every_cycle.control(black_box(&b.states[k]), b.times[k]).unwrap().u[0])
             })
         });
     }

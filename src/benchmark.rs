@@ -18,6 +18,15 @@
 //!   reference pose from yet another one (task errors of metres, so the
 //!   velocity bounds bind in almost every state), obstacles on a ring of
 //!   0.8–2 m around the origin, penetration allowed.
+//! * **loop** — consecutive states of a closed-loop run, replayed in order
+//!   with their times: the tracking set's nominal configuration and
+//!   obstacles, and a reference that moves the EE 0.5 m towards the obstacle
+//!   nearest to it and back (quintic time law, constant orientation) over
+//!   the `n_states` steps of dt = [`LOOP_PERIOD`]. The states are those of
+//!   the benchmark's own QP controller driving the robot (exact integration
+//!   of its commands), so dampers and bounds bind where the EE nears the
+//!   obstacle, and consecutive cycles see nearby states, as in a control
+//!   loop.
 
 use nalgebra::Vector3;
 
@@ -94,14 +103,20 @@ pub enum StateSet {
     Tracking,
     /// Large task errors, unrelated configurations.
     Saturated,
+    /// Consecutive states of a closed-loop run towards an obstacle.
+    Loop,
 }
 
+/// Control period of the `loop` state set, s.
+pub const LOOP_PERIOD: f64 = 0.01;
+
 impl StateSet {
-    /// `"tracking"` or `"saturated"`.
+    /// `"tracking"`, `"saturated"` or `"loop"`.
     pub fn name(self) -> &'static str {
         match self {
             StateSet::Tracking => "tracking",
             StateSet::Saturated => "saturated",
+            StateSet::Loop => "loop",
         }
     }
 }
@@ -117,6 +132,8 @@ pub struct CycleBench {
     pub qp_every_cycle: QpController,
     /// Seeded states at which all are evaluated.
     pub states: Vec<Vec<f64>>,
+    /// The time of each state, s (0 except for the `loop` set).
+    pub times: Vec<f64>,
 }
 
 /// Smallest robot–obstacle distance (self-collision pairs left out).
@@ -189,7 +206,7 @@ pub fn cycle_bench(
             let states = (0..n_states).map(|_| random_configuration(robot, &mut rng)).collect();
             (nominal, obstacles, states)
         }
-        StateSet::Tracking => {
+        StateSet::Tracking | StateSet::Loop => {
             // Obstacles are placed relative to the nominal configuration;
             // only robot–obstacle pairs are checked (self-collision pairs
             // are what they are at the nominal).
@@ -221,7 +238,8 @@ pub fn cycle_bench(
             let mut world = CollisionWorld::new(robot, obstacles.clone())?;
             let mut states = Vec::with_capacity(n_states);
             let mut attempts = 0;
-            while states.len() < n_states {
+            // The loop set's states come from the closed-loop run below.
+            while set == StateSet::Tracking && states.len() < n_states {
                 attempts += 1;
                 if attempts > 1000 * n_states.max(1) {
                     return Err(Error::param("benchmark", "could not sample collision-free states"));
@@ -236,10 +254,31 @@ pub fn cycle_bench(
     };
     kin.update(&nominal)?;
     let ee = *kin.ee_pose();
+    let start = ee.translation.vector;
+    let position = match set {
+        StateSet::Loop => {
+            // Towards the obstacle nearest to the EE (in the plane for a
+            // planar robot), 0.5 m, and back.
+            let mut dir = obstacles
+                .iter()
+                .map(|o| o.pose.translation.vector - start)
+                .min_by(|a, b| a.norm().total_cmp(&b.norm()))
+                .unwrap_or_else(|| Vector3::new(1.0, 0.0, 0.0));
+            if planar {
+                dir.z = 0.0;
+            }
+            let dir = dir.try_normalize(1e-9).unwrap_or_else(|| Vector3::new(1.0, 0.0, 0.0));
+            let half = 0.5 * n_states.max(2) as f64 * LOOP_PERIOD;
+            PositionPath::Waypoints {
+                points: vec![start, start + 0.5 * dir, start],
+                times: vec![0.0, half, 2.0 * half],
+                time_law: crate::trajectory::TimeLaw::Quintic,
+            }
+        }
+        _ => PositionPath::Constant { point: start },
+    };
     let reference = Reference {
-        position: PositionPath::Constant {
-            point: ee.translation.vector,
-        },
+        position,
         orientation: OrientationPath::Constant {
             rotation: *ee.rotation.matrix(),
         },
@@ -272,6 +311,32 @@ pub fn cycle_bench(
         obstacles.clone(),
         settings.clone(),
     )?;
+    let (states, times) = if set == StateSet::Loop {
+        // The closed-loop run of a copy of the benchmark's QP.
+        let mut driver = QpController::new(
+            robot,
+            task.clone(),
+            reference.clone(),
+            vec![],
+            obstacles.clone(),
+            settings.clone(),
+        )?;
+        let mut q = nominal.clone();
+        let mut next = q.clone();
+        let (mut states, mut times) = (Vec::with_capacity(n_states), Vec::with_capacity(n_states));
+        for k in 0..n_states {
+            let t = k as f64 * LOOP_PERIOD;
+            states.push(q.clone());
+            times.push(t);
+            let u = &crate::control::Controller::control(&mut driver, &q, t)?.u;
+            robot.integrate(&q, u, LOOP_PERIOD, &mut next)?;
+            q.copy_from_slice(&next);
+        }
+        (states, times)
+    } else {
+        let n = states.len();
+        (states, vec![0.0; n])
+    };
     settings.solver.unconstrained_check = false;
     let qp_every_cycle = QpController::new(robot, task, reference, vec![], obstacles, settings)?;
     Ok(CycleBench {
@@ -279,5 +344,6 @@ pub fn cycle_bench(
         qp,
         qp_every_cycle,
         states,
+        times,
     })
 }

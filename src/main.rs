@@ -92,12 +92,12 @@ enum Command {
         out: Option<std::path::PathBuf>,
     },
     /// Time the control cycles of the pseudo-inverse law, the QP, and the QP
-    /// with Clarabel forced every cycle, on the same seeded random states,
+    /// with Clarabel forced every cycle, on the same seeded states,
     /// interleaved, in one process; print one JSON object (medians, p99 and
     /// maxima in µs, QP/pseudo-inverse median ratios, Clarabel iterations,
-    /// the fractions of QP cycles that called Clarabel and that had an active
-    /// damper, heap allocations per cycle counted by the binary's global
-    /// allocator).
+    /// the fractions of QP cycles that called Clarabel, that the working-set
+    /// check solved and that had an active damper, heap allocations per cycle
+    /// counted by the binary's global allocator).
     Bench {
         /// Robot file or built-in robot (default frankie).
         #[arg(default_value = "frankie")]
@@ -109,8 +109,11 @@ enum Command {
         #[arg(long, default_value_t = 2000)]
         cycles: usize,
         /// State set: `tracking` (centimetre task errors, collision-free
-        /// states near obstacles, some dampers active) or `saturated` (task
-        /// errors of metres: the velocity bounds bind in almost every state).
+        /// states near obstacles, some dampers active), `saturated` (task
+        /// errors of metres: the velocity bounds bind in almost every state)
+        /// or `loop` (400 consecutive states of the QP's own closed-loop run
+        /// moving the EE 0.5 m towards an obstacle and back, replayed in
+        /// order: dampers bind, and each cycle follows the previous one).
         #[arg(long, value_enum, default_value_t = StatesArg::Tracking)]
         states: StatesArg,
     },
@@ -208,6 +211,8 @@ enum StatesArg {
     Tracking,
     /// Large task errors, unrelated configurations.
     Saturated,
+    /// Consecutive states of a closed-loop run towards an obstacle, in order.
+    Loop,
 }
 
 fn stats(mut v: Vec<f64>) -> serde_json::Value {
@@ -225,28 +230,31 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
     let set = match states {
         StatesArg::Tracking => StateSet::Tracking,
         StatesArg::Saturated => StateSet::Saturated,
+        StatesArg::Loop => StateSet::Loop,
     };
     let r = load_robot(robot)?;
-    let mut b = tandem::benchmark::cycle_bench(&r, obstacles, 256, 42, set)?;
+    // The loop set: 4 s of a closed-loop run (2 s out, 2 s back).
+    let n_states = if set == StateSet::Loop { 400 } else { 256 };
+    let mut b = tandem::benchmark::cycle_bench(&r, obstacles, n_states, 42, set)?;
     // Warm-up.
-    for q in b.states.iter().take(16) {
-        b.pinv.control(q, 0.0)?;
-        b.qp.control(q, 0.0)?;
-        b.qp_every_cycle.control(q, 0.0)?;
+    for (q, &t) in b.states.iter().zip(&b.times).take(16) {
+        b.pinv.control(q, t)?;
+        b.qp.control(q, t)?;
+        b.qp_every_cycle.control(q, t)?;
     }
     let mut times = [(); 3].map(|_| Vec::with_capacity(cycles));
     let mut allocations = [0usize; 3];
     let (mut iters, mut solver_times) = (Vec::with_capacity(cycles), Vec::with_capacity(cycles));
     let (mut called, mut active, mut working) = (0usize, 0usize, 0usize);
     for k in 0..cycles {
-        let q = &b.states[k % b.states.len()];
+        let (q, tq) = (&b.states[k % b.states.len()], b.times[k % b.states.len()]);
         for (i, (t, a)) in times.iter_mut().zip(&mut allocations).enumerate() {
             let a0 = ALLOCATIONS.load(Ordering::Relaxed);
             let t0 = std::time::Instant::now();
             match i {
-                0 => std::hint::black_box(b.pinv.control(q, 0.0)?.u[0]),
-                1 => std::hint::black_box(b.qp.control(q, 0.0)?.u[0]),
-                _ => std::hint::black_box(b.qp_every_cycle.control(q, 0.0)?.u[0]),
+                0 => std::hint::black_box(b.pinv.control(q, tq)?.u[0]),
+                1 => std::hint::black_box(b.qp.control(q, tq)?.u[0]),
+                _ => std::hint::black_box(b.qp_every_cycle.control(q, tq)?.u[0]),
             };
             let dt = t0.elapsed().as_secs_f64() * 1e6;
             *a += ALLOCATIONS.load(Ordering::Relaxed) - a0;

@@ -726,6 +726,45 @@ fn s1_qp_keeps_clear_of_the_table_where_the_pseudo_inverse_does_not() {
 }
 
 #[test]
+fn loop_state_set_replays_a_closed_loop_run_with_binding_rows() {
+    use tandem::benchmark::{LOOP_PERIOD, StateSet, cycle_bench};
+    let robot = robot_file("frankie.toml");
+    let mut b = cycle_bench(&robot, 10, 400, 42, StateSet::Loop).unwrap();
+    assert_eq!(b.states.len(), 400);
+    // Consecutive states of one run: q_{k+1} = integrate(q_k, u_k, dt) with
+    // the command of the benchmark's QP, replayed here.
+    let mut working = 0;
+    let mut next = b.states[0].clone();
+    for k in 0..399 {
+        assert!((b.times[k] - k as f64 * LOOP_PERIOD).abs() < 1e-12);
+        let (q, t) = (b.states[k].clone(), b.times[k]);
+        let u = b.qp.control(&q, t).unwrap().u.clone();
+        let forced = b.qp_every_cycle.control(&q, t).unwrap().u.clone();
+        working += usize::from(matches!(b.qp.solved_by(), SolvedBy::WorkingSet { .. }));
+        robot.integrate(&q, &u, LOOP_PERIOD, &mut next).unwrap();
+        let step = next
+            .iter()
+            .zip(&b.states[k + 1])
+            .map(|(a, c)| (a - c).abs())
+            .fold(0.0, f64::max);
+        assert!(step <= 1e-12, "state {} is not the integrated command: {step:e}", k + 1);
+        // The checks' command is feasible and, against Clarabel's (default
+        // tolerances), at least as good by the strong-convexity margin (see
+        // `closed_form_and_working_set_checks_change_nothing_but_skip_clarabel`).
+        assert!(b.qp.max_violation() <= 1e-9);
+        let diff: Vec<f64> = u.iter().zip(&forced).map(|(a, c)| c - a).collect();
+        let (fa, _) = qp_cost(&b.qp, &u, &diff);
+        let (fb, curv) = qp_cost(&b.qp, &forced, &diff);
+        assert!(
+            curv - (fb - fa) <= 1e-8 * (1.0 + fa.abs()),
+            "step {k}: ½ΔᵀHΔ = {curv:e}, f(Clarabel) − f(QP) = {:e}",
+            fb - fa
+        );
+    }
+    assert!(working >= 40, "only {working} cycles with binding rows");
+}
+
+#[test]
 fn capped_obstacle_rows_take_the_closest_pairs() {
     let robot = robot_file("frankie.toml");
     let mut b = tandem::benchmark::cycle_bench(&robot, 10, 16, 5, tandem::benchmark::StateSet::Saturated).unwrap();
@@ -778,7 +817,9 @@ fn compare_and_bench_commands() {
     for f in ["pinv/trajectory.csv", "qp/summary.json", "comparison.svg"] {
         assert!(dir.join(f).exists(), "{f}");
     }
-    for states in ["tracking", "saturated"] {
+    for states in ["tracking", "saturated", "loop"] {
+        // The loop set is 400 consecutive states; its damper binds after 1 s.
+        let cycles = if states == "loop" { "400" } else { "50" };
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_tandem"))
             .args([
                 "bench",
@@ -786,7 +827,7 @@ fn compare_and_bench_commands() {
                 "--obstacles",
                 "3",
                 "--cycles",
-                "50",
+                cycles,
                 "--states",
                 states,
             ])
@@ -813,6 +854,9 @@ fn compare_and_bench_commands() {
             assert!(fraction + working > 0.5, "{fraction} + {working}");
             assert!(fraction > 0.0, "random states: some need Clarabel");
             assert!(v["qp_solver_cycle_us"]["median"].as_f64().unwrap() > 0.0);
+        }
+        if states == "loop" {
+            assert!(working > 0.1, "the loop's dampers must bind: {working}");
         }
         for c in ["pinv", "qp", "qp_every_cycle"] {
             assert!(v["allocations_per_cycle"][c].is_number());

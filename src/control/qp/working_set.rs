@@ -369,7 +369,11 @@ mod tests {
         assert!(!ws.solve(&g, &h, &u0, 3), "four candidates are needed");
         ws.start(&g, &h, &u0, |r| r);
         assert!(ws.solve(&g, &h, &u0, 4));
-        assert!((ws.u[0] - 0.75).abs() < 1e-14 && (ws.u[1] - 0.75).abs() < 1e-14, "{:?}", ws.u);
+        assert!(
+            (ws.u[0] - 0.75).abs() < 1e-14 && (ws.u[1] - 0.75).abs() < 1e-14,
+            "{:?}",
+            ws.u
+        );
         ws.remember(|r| r);
         assert_eq!(ws.previous, vec![false, false, true]);
         assert!((ws.lambda[0] - 1.25).abs() < 1e-14);
