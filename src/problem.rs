@@ -381,7 +381,7 @@ pub struct SolverSpec {
     /// satisfies every row (default true; it is then the exact solution).
     pub unconstrained_check: Option<bool>,
     /// Working-set candidates tried before calling Clarabel when the closed
-    /// form violates a row (default 10; 0 = none).
+    /// form violates a row (default 20; 0 = none).
     pub working_set_guesses: Option<u32>,
 }
 

@@ -162,7 +162,7 @@ fn qp_control_cycle_allocations() {
         }
         (allocations() - before, called, working)
     };
-    let (checks, called_checks, working) = run(true, 10);
+    let (checks, called_checks, working) = run(true, 20);
     assert!(working > 0, "the working-set check never applied");
     let (with_check, called, _) = run(true, 0);
     let (always, called_always, _) = run(false, 0);

@@ -111,7 +111,7 @@ pub struct SolverSettings {
     /// With the unconstrained check on: the number of working-set candidates
     /// tried before calling Clarabel when the closed-form minimiser violates
     /// a row (see the module docs). Each is accepted only when it satisfies
-    /// the QP's KKT conditions. Default 10; 0 calls Clarabel whenever the
+    /// the QP's KKT conditions. Default 20; 0 calls Clarabel whenever the
     /// closed form is infeasible.
     pub working_set_guesses: u32,
 }
@@ -127,7 +127,7 @@ impl Default for SolverSettings {
             equilibrate: false,
             iterative_refinement: false,
             unconstrained_check: true,
-            working_set_guesses: 10,
+            working_set_guesses: 20,
         }
     }
 }
