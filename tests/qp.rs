@@ -726,6 +726,35 @@ fn s1_qp_keeps_clear_of_the_table_where_the_pseudo_inverse_does_not() {
 }
 
 #[test]
+fn solver_table_sets_the_checks() {
+    // `[controller.solver]` keys reach the settings: without working-set
+    // guesses Q3 calls Clarabel where its closed form violates a row; with
+    // the default it never does.
+    let path = problems_dir().join("..").join("qp_q3_manipulability.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let text = format!("{text}\n[controller.solver]\nworking_set_guesses = 0\ntolerance = 1e-9\n");
+    let s = Scenario::from_toml_str(&text, &problems_dir().join(".."), &path, "q3").unwrap();
+    let solver = s.qp_settings().unwrap().solver;
+    assert_eq!(solver.working_set_guesses, 0);
+    assert!(solver.unconstrained_check && solver.tol_feas == 1e-9);
+    let count = |s: &Scenario| {
+        let mut qp = s.qp_controller().unwrap();
+        let mut called = 0;
+        drive(s, 600, s.simulation.dt, |_, t, q| {
+            let u = qp.control(q, t).unwrap().u.clone();
+            called += usize::from(qp.clarabel_called());
+            u
+        });
+        called
+    };
+    assert!(count(&s) > 100);
+    assert_eq!(count(&scenario("qp_q3_manipulability.toml")), 0);
+    let bad = text.replace("working_set_guesses = 0", "working_set_guesses = -1");
+    let err = Scenario::from_toml_str(&bad, &problems_dir().join(".."), &path, "q3").unwrap_err();
+    assert!(err.to_string().contains("working_set_guesses"), "{err}");
+}
+
+#[test]
 fn loop_state_set_replays_a_closed_loop_run_with_binding_rows() {
     use tandem::benchmark::{LOOP_PERIOD, StateSet, cycle_bench};
     let robot = robot_file("frankie.toml");
