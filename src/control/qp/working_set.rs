@@ -73,8 +73,8 @@ impl WorkingSet {
     }
 
     /// Fills K from the Cholesky factor of the padded Gram matrix
-    /// `J̄Q⁻¹J̄ᵀ + μ²I` (the one the closed form used), J̄ (m × n_eta, its
-    /// transpose read through `jt(i, c)`) and the weights.
+    /// `J̄Q⁻¹J̄ᵀ + μ²I` (the one the closed form used), J̄ (m × n_eta, read
+    /// through `jt(i, c) = J̄_ic`) and the weights (length n).
     pub(super) fn set_metric(
         &mut self,
         chol: &Cholesky<f64, Const<6>>,
