@@ -303,7 +303,7 @@ pub fn cycle_bench(
             max_rows: Some(8),
         });
     }
-    let qp = QpController::new(
+    let mut qp = QpController::new(
         robot,
         task.clone(),
         reference.clone(),
@@ -312,15 +312,9 @@ pub fn cycle_bench(
         settings.clone(),
     )?;
     let (states, times) = if set == StateSet::Loop {
-        // The closed-loop run of a copy of the benchmark's QP.
-        let mut driver = QpController::new(
-            robot,
-            task.clone(),
-            reference.clone(),
-            vec![],
-            obstacles.clone(),
-            settings.clone(),
-        )?;
+        // The closed-loop run of the benchmark's QP. (It keeps the last
+        // cycle's active set as its first guess; every command it returns
+        // is the QP's solution whatever the guess.)
         let mut q = nominal.clone();
         let mut next = q.clone();
         let (mut states, mut times) = (Vec::with_capacity(n_states), Vec::with_capacity(n_states));
@@ -328,7 +322,7 @@ pub fn cycle_bench(
             let t = k as f64 * LOOP_PERIOD;
             states.push(q.clone());
             times.push(t);
-            let u = &crate::control::Controller::control(&mut driver, &q, t)?.u;
+            let u = &crate::control::Controller::control(&mut qp, &q, t)?.u;
             robot.integrate(&q, u, LOOP_PERIOD, &mut next)?;
             q.copy_from_slice(&next);
         }

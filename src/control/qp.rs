@@ -925,10 +925,7 @@ impl QpController {
     fn row_violation(&self, u: &[f64]) -> f64 {
         let n_u = u.len();
         (0..self.rows.len())
-            .map(|r| {
-                let g = &self.g[r * n_u..(r + 1) * n_u];
-                g.iter().zip(u).map(|(a, b)| a * b).sum::<f64>() - self.h[r]
-            })
+            .map(|r| working_set::violation(&self.g[r * n_u..(r + 1) * n_u], self.h[r], u))
             .fold(f64::NEG_INFINITY, f64::max)
     }
 

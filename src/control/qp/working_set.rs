@@ -268,7 +268,7 @@ impl WorkingSet {
 }
 
 /// `g·u − h`.
-fn violation(g: &[f64], h: f64, u: &[f64]) -> f64 {
+pub(super) fn violation(g: &[f64], h: f64, u: &[f64]) -> f64 {
     g.iter().zip(u).map(|(a, b)| a * b).sum::<f64>() - h
 }
 
