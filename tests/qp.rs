@@ -304,6 +304,17 @@ fn qp_cost(qp: &QpController, u: &[f64], d: &[f64]) -> (f64, f64) {
     (cost, curv)
 }
 
+/// `(½ΔᵀHΔ − (f(other) − f(u))) / (1 + |f(u)|)`, Δ = other − u, for the
+/// last cycle's QP. If u is the minimiser and `other` is feasible, strong
+/// convexity makes this ≤ 0: a positive value beyond the tolerance a test
+/// allows for `other`'s own row violations means u is not the minimiser.
+fn convexity_margin(qp: &QpController, u: &[f64], other: &[f64]) -> f64 {
+    let diff: Vec<f64> = u.iter().zip(other).map(|(a, b)| b - a).collect();
+    let (fu, _) = qp_cost(qp, u, &diff);
+    let (fo, curv) = qp_cost(qp, other, &diff);
+    (curv - (fo - fu)) / (1.0 + fu.abs())
+}
+
 #[test]
 fn closed_form_and_working_set_checks_change_nothing_but_skip_clarabel() {
     // With the checks on, cycles whose closed-form minimiser is feasible, or
@@ -365,8 +376,7 @@ fn closed_form_and_working_set_checks_change_nothing_but_skip_clarabel() {
                 with_check.clarabel_called(),
                 with_check.solved_by() == SolvedBy::Clarabel
             );
-            let diff: Vec<f64> = a.u.iter().zip(&b.u).map(|(x, y)| y - x).collect();
-            let d = diff.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            let d = a.u.iter().zip(&b.u).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
             worst = worst.max(d);
             close += usize::from(d <= 1e-7);
             if !with_check.clarabel_called() {
@@ -374,18 +384,12 @@ fn closed_form_and_working_set_checks_change_nothing_but_skip_clarabel() {
                 assert_eq!(with_check.iterations(), 0);
                 assert!(with_check.max_violation() <= 1e-9, "{file} step {k}");
                 assert!(always.max_violation() <= 1e-7, "{file} step {k}");
-                let (fa, _) = qp_cost(&with_check, &a.u, &diff);
-                let (fb, curv) = qp_cost(&with_check, &b.u, &diff);
                 // Clarabel's command may violate rows by ~1e−9, which can put
                 // its cost below the minimum by about that much times the
                 // multipliers; the tolerance is relative to the cost.
-                let margin = curv - (fb - fa);
-                worst_margin = worst_margin.max(margin / (1.0 + fa.abs()));
-                assert!(
-                    margin <= 1e-9 * (1.0 + fa.abs()),
-                    "{file} step {k}: ½ΔᵀHΔ = {curv:e} > f(Clarabel) − f(check) = {:e}",
-                    fb - fa
-                );
+                let margin = convexity_margin(&with_check, &a.u, &b.u);
+                worst_margin = worst_margin.max(margin);
+                assert!(margin <= 1e-9, "{file} step {k}: relative margin {margin:e}");
             }
             a.u
         });
@@ -781,14 +785,8 @@ fn loop_state_set_replays_a_closed_loop_run_with_binding_rows() {
         // tolerances), at least as good by the strong-convexity margin (see
         // `closed_form_and_working_set_checks_change_nothing_but_skip_clarabel`).
         assert!(b.qp.max_violation() <= 1e-9);
-        let diff: Vec<f64> = u.iter().zip(&forced).map(|(a, c)| c - a).collect();
-        let (fa, _) = qp_cost(&b.qp, &u, &diff);
-        let (fb, curv) = qp_cost(&b.qp, &forced, &diff);
-        assert!(
-            curv - (fb - fa) <= 1e-8 * (1.0 + fa.abs()),
-            "step {k}: ½ΔᵀHΔ = {curv:e}, f(Clarabel) − f(QP) = {:e}",
-            fb - fa
-        );
+        let margin = convexity_margin(&b.qp, &u, &forced);
+        assert!(margin <= 1e-8, "step {k}: relative margin {margin:e}");
     }
     assert!(working >= 40, "only {working} cycles with binding rows");
 }
