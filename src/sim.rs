@@ -10,6 +10,12 @@
 //! * [`Integrator::Zoh`]: u held over the step (zero-order hold), integrated
 //!   exactly by [`MobileManipulator::integrate`].
 //!
+//! The command logged at step k is the one evaluated at (q_k, t_k). Under
+//! both integrators the controller's memory advances once per step, with
+//! that command ([`Controller::commit`] after the step's evaluations): RK4
+//! stages evaluate the law with the memory of step k − 1, as a drive that
+//! receives one command per period would see it.
+//!
 //! A state that becomes non-finite, or a controller error, stops the run;
 //! the rows logged so far are kept and the error is returned with them.
 
@@ -219,6 +225,7 @@ pub fn simulate(
     let mut q_prev = q0.to_vec();
     let mut x = controller.state().to_vec();
     let mut u = vec![0.0; nu];
+    let mut u_step = vec![0.0; nu];
     let mut xrate = vec![0.0; nx];
     let mut qn = vec![0.0; nq];
     let (mut k1, mut k2, mut k3, mut k4) = (vec![0.0; nq], vec![0.0; nq], vec![0.0; nq], vec![0.0; nq]);
@@ -279,6 +286,7 @@ pub fn simulate(
         if k == n_steps {
             break;
         }
+        u_step.copy_from_slice(&u);
         q_prev.copy_from_slice(&q);
         let step = match settings.integrator {
             Integrator::Zoh => robot.integrate(&q, &u, dt, &mut qn).map(|_| {
@@ -322,6 +330,7 @@ pub fn simulate(
         if let Err(e) = step {
             return Ok(SimOutcome { rows, error: Some(e) });
         }
+        controller.commit(&u_step);
         if let Some(i) = qn.iter().position(|v| !v.is_finite()) {
             let e = Error::NonFinite {
                 what: format!("state q after the step from t = {t} s"),

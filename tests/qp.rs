@@ -912,7 +912,7 @@ fn acceleration_limits_bound_the_change_of_command() {
     let mut prev = vec![0.0; s.robot.n_u()];
     let mut limited = 0;
     for k in 0..600 {
-        let u = qp.control(&q, k as f64 * 0.01).unwrap().u.clone();
+        let u = qp.step(&q, k as f64 * 0.01).unwrap().u.clone();
         for (a, b) in u.iter().zip(&prev) {
             assert!((a - b).abs() <= 2.0 * 0.01 + 1e-6, "step {k}: |Δu| = {}", (a - b).abs());
             if (a - b).abs() > 2.0 * 0.01 - 1e-6 {

@@ -145,6 +145,24 @@ impl Command {
 }
 
 /// A control law evaluated once per control cycle.
+///
+/// # Evaluation and memory
+///
+/// The law is a function of (q, t) and of the controller's *memory*: the
+/// previous step's command (acceleration limits) and anything else that
+/// must change once per control step, never per evaluation.
+///
+/// * [`Controller::control`] evaluates the law with the memory of the last
+///   committed step and changes no memory: it can be called any number of
+///   times per step (the stages of an RK4 integration, a dry run, a what-if).
+/// * [`Controller::commit`] advances the memory once per step with the
+///   command that is applied over that step.
+/// * [`Controller::step`] is both, for a robot loop that evaluates once per
+///   cycle and applies what it gets.
+///
+/// The continuous internal state of a controller (the transverse function's
+/// α, see [`Controller::state`]) is not memory in this sense: it is
+/// integrated with q by whoever integrates the plant.
 pub trait Controller {
     /// Name used in summaries (`pinv`, `qp`, `decomposed`).
     fn name(&self) -> &str;
@@ -152,8 +170,20 @@ pub trait Controller {
     /// The robot model.
     fn robot(&self) -> &MobileManipulator;
 
-    /// One control cycle at configuration q and time t.
+    /// Evaluates the law at configuration q and time t with the memory of
+    /// the last committed step; changes no memory (see the trait docs).
     fn control(&mut self, q: &[f64], t: f64) -> Result<&Command>;
+
+    /// Advances the memory by one control step: `u` (length
+    /// [`MobileManipulator::n_u`]) is the command applied over the step that
+    /// starts now. A no-op for controllers without memory.
+    fn commit(&mut self, _u: &[f64]) {}
+
+    /// One control step: [`Controller::control`] at (q, t), then
+    /// [`Controller::commit`] of the command it returns.
+    fn step(&mut self, q: &[f64], t: f64) -> Result<&Command> {
+        self.control(q, t)
+    }
 
     /// Internal state integrated with the plant (e.g. the transverse
     /// function's α); empty by default.

@@ -1070,7 +1070,6 @@ impl QpController {
             status
         };
         self.max_violation = self.check_rows();
-        self.u_prev.copy_from_slice(&self.cmd.u);
         self.cmd.status = status;
         self.cmd.diagnostics = self.tr.diagnostics(p);
         self.cmd.diagnostics.solver_iterations = self.clarabel_called.then_some(self.iterations);
@@ -1194,6 +1193,18 @@ impl Controller for QpController {
 
     fn control(&mut self, q: &[f64], t: f64) -> Result<&Command> {
         self.cycle(q, t)?;
+        Ok(&self.cmd)
+    }
+
+    fn commit(&mut self, u: &[f64]) {
+        if u.len() == self.u_prev.len() {
+            self.u_prev.copy_from_slice(u);
+        }
+    }
+
+    fn step(&mut self, q: &[f64], t: f64) -> Result<&Command> {
+        self.cycle(q, t)?;
+        self.u_prev.copy_from_slice(&self.cmd.u);
         Ok(&self.cmd)
     }
 }
