@@ -331,7 +331,7 @@ pub fn cycle_bench(
         let n = states.len();
         (states, vec![0.0; n])
     };
-    settings.solver.unconstrained_check = false;
+    settings.solver.backend = crate::control::Backend::Clarabel;
     let qp_every_cycle = QpController::new(robot, task, reference, vec![], obstacles, settings)?;
     Ok(CycleBench {
         pinv,

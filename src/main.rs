@@ -246,6 +246,8 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
     let mut allocations = [0usize; 3];
     let (mut iters, mut solver_times) = (Vec::with_capacity(cycles), Vec::with_capacity(cycles));
     let (mut called, mut active, mut working) = (0usize, 0usize, 0usize);
+    let mut cert_times = Vec::with_capacity(cycles);
+    let mut statuses = std::collections::BTreeMap::<String, usize>::new();
     for k in 0..cycles {
         let (q, tq) = (&b.states[k % b.states.len()], b.times[k % b.states.len()]);
         for (i, (t, a)) in times.iter_mut().zip(&mut allocations).enumerate() {
@@ -263,8 +265,16 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
                 called += 1;
                 solver_times.push(dt);
             }
-            if i == 1 && matches!(b.qp.solved_by(), tandem::control::SolvedBy::WorkingSet { .. }) {
+            if i == 1 && matches!(b.qp.solved_by(), tandem::control::SolvedBy::ActiveSet { .. }) {
                 working += 1;
+            }
+            if i == 1 {
+                *statuses
+                    .entry(b.qp.last_command().status.name().to_string())
+                    .or_insert(0) += 1;
+                let t0 = std::time::Instant::now();
+                std::hint::black_box(b.qp.recertify());
+                cert_times.push(t0.elapsed().as_secs_f64() * 1e6);
             }
             if i == 1 && b.qp.active_dampers() > 0 {
                 active += 1;
@@ -287,9 +297,12 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
         "qp_cycle_us": sq,
         "qp_every_cycle_us": se,
         "ratio_median": median(&sq) / median(&sp),
+        "ratio_p99_over_pinv_median": sq["p99"].as_f64().unwrap_or(f64::NAN) / median(&sp),
         "ratio_every_cycle_median": median(&se) / median(&sp),
         "qp_solver_fraction": called as f64 / cycles as f64,
-        "qp_working_set_fraction": working as f64 / cycles as f64,
+        "qp_active_set_fraction": working as f64 / cycles as f64,
+        "qp_certificate_us": stats(cert_times),
+        "qp_status_counts": statuses,
         "qp_active_damper_fraction": active as f64 / cycles as f64,
         "qp_solver_cycle_us": if solver_times.is_empty() { serde_json::Value::Null } else { stats(solver_times) },
         "qp_iterations_median": stats(iters)["median"],

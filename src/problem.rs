@@ -363,10 +363,22 @@ pub struct ObstacleDampersSpec {
     pub max_rows: Option<usize>,
 }
 
-/// `[controller.solver]` (Clarabel settings).
+/// `[controller.solver] backend`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BackendSpec {
+    /// The dual active-set method, Clarabel for what it cannot certify.
+    ActiveSet,
+    /// Clarabel every cycle.
+    Clarabel,
+}
+
+/// `[controller.solver]` (QP solver settings).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SolverSpec {
+    /// `"active_set"` (default) or `"clarabel"` (Clarabel every cycle).
+    pub backend: Option<BackendSpec>,
     /// Gap and feasibility tolerance (default 1e−8).
     pub tolerance: Option<f64>,
     /// Iteration cap (default 100).
@@ -377,12 +389,6 @@ pub struct SolverSpec {
     pub equilibrate: Option<bool>,
     /// Iterative refinement of the KKT solves (default false).
     pub iterative_refinement: Option<bool>,
-    /// Skip Clarabel when the closed-form minimiser without inequalities
-    /// satisfies every row (default true; it is then the exact solution).
-    pub unconstrained_check: Option<bool>,
-    /// Working-set candidates tried before calling Clarabel when the closed
-    /// form violates a row (default 20; 0 = none).
-    pub working_set_guesses: Option<u32>,
 }
 
 /// `[controller]`.
@@ -1027,11 +1033,11 @@ impl Scenario {
             if let Some(r) = sv.iterative_refinement {
                 s.solver.iterative_refinement = r;
             }
-            if let Some(c) = sv.unconstrained_check {
-                s.solver.unconstrained_check = c;
-            }
-            if let Some(g) = sv.working_set_guesses {
-                s.solver.working_set_guesses = g;
+            if let Some(b) = sv.backend {
+                s.solver.backend = match b {
+                    BackendSpec::ActiveSet => crate::control::Backend::ActiveSet,
+                    BackendSpec::Clarabel => crate::control::Backend::Clarabel,
+                };
             }
         }
         Ok(s)

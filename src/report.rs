@@ -7,7 +7,12 @@
 //! `manipulability`, `arm_manipulability`, `min_distance` (m, empty without
 //! obstacles), `min_joint_margin`, `nonholonomic_residual` (m/s), `reference_lateral_velocity` (m/s,
 //! decomposition approach only), `status`, `solver_iterations` (QP: Clarabel
-//! iterations, empty when the cycle did not call Clarabel), `cycle_us`. Rows are written as they are produced, so a run that stops on
+//! iterations, empty when the cycle did not call Clarabel), the QP
+//! command's certificate residuals `cert_primal` (m/s or rad/s),
+//! `cert_equality`, `cert_dual`, `cert_stationarity`, `cert_complementarity`
+//! (relative; empty for the other laws and for fallbacks that are not QPs),
+//! `fallback_reason` and `unmet_rows` (kinds of rows a fallback command does
+//! not satisfy, joined by `+`), `cycle_us`. Rows are written as they are produced, so a run that stops on
 //! an error keeps its log.
 
 use std::fs::File;
@@ -46,6 +51,13 @@ pub fn csv_header(scenario: &Scenario, xi_names: &[&str]) -> String {
             "reference_lateral_velocity",
             "status",
             "solver_iterations",
+            "cert_primal",
+            "cert_equality",
+            "cert_dual",
+            "cert_stationarity",
+            "cert_complementarity",
+            "fallback_reason",
+            "unmet_rows",
             "cycle_us",
         ]
         .map(String::from),
@@ -64,7 +76,7 @@ pub fn csv_line(row: &LogRow) -> String {
     let opt = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
     let _ = write!(
         s,
-        ",{},{},{},{},{},{},{},{},{},{:.3}",
+        ",{},{},{},{},{},{},{},{},{},{},{},{},{:.3}",
         row.error_norm,
         row.manipulability,
         row.arm_manipulability,
@@ -74,6 +86,15 @@ pub fn csv_line(row: &LogRow) -> String {
         opt(row.reference_lateral_velocity),
         row.status,
         row.solver_iterations.map(|n| n.to_string()).unwrap_or_default(),
+        row.certificate.map_or_else(
+            || ",,,,".to_string(),
+            |c| format!(
+                "{:e},{:e},{:e},{:e},{:e}",
+                c.primal, c.equality, c.dual, c.stationarity, c.complementarity
+            )
+        ),
+        row.fallback_reason.map(|r| r.to_string()).unwrap_or_default(),
+        row.unmet.names(),
         row.cycle_us
     );
     s

@@ -26,7 +26,7 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 use crate::collision::CollisionWorld;
-use crate::control::Controller;
+use crate::control::{Certificate, ControlStatus, Controller, Diagnostics, QpFailure, RowKinds};
 use crate::error::{Error, Result};
 use crate::kinematics::{Kinematics, TaskRows};
 use crate::model::MobileManipulator;
@@ -106,6 +106,12 @@ pub struct LogRow {
     pub status: &'static str,
     /// QP: Clarabel iterations when the cycle called Clarabel.
     pub solver_iterations: Option<u32>,
+    /// QP: the command's certificate (see [`crate::control::Diagnostics::certificate`]).
+    pub certificate: Option<Certificate>,
+    /// QP fallback: why the QP failed.
+    pub fallback_reason: Option<QpFailure>,
+    /// QP fallback: the kinds of rows the command does not satisfy.
+    pub unmet: RowKinds,
     /// Wall time of the control cycle at this step, µs.
     pub cycle_us: f64,
 }
@@ -242,21 +248,20 @@ pub fn simulate(
         t: f64,
         u: &mut [f64],
         xr: &mut [f64],
-    ) -> Result<(&'static str, Option<f64>, Option<u32>)> {
+    ) -> Result<(ControlStatus, Diagnostics)> {
         if !x.is_empty() {
             c.set_state(x);
         }
         let cmd = c.control(q, t)?;
         u.copy_from_slice(&cmd.u);
         xr.copy_from_slice(&cmd.state_rate);
-        let d = &cmd.diagnostics;
-        Ok((cmd.status.name(), d.reference_lateral_velocity, d.solver_iterations))
+        Ok((cmd.status, cmd.diagnostics))
     }
 
     for k in 0..=n_steps {
         let t = k as f64 * dt;
         let start = Instant::now();
-        let (status, lateral, solver_iterations) = match eval(controller, &q, &x, t, &mut u, &mut xrate) {
+        let (status, diagnostics) = match eval(controller, &q, &x, t, &mut u, &mut xrate) {
             Ok(s) => s,
             Err(e) => return Ok(SimOutcome { rows, error: Some(e) }),
         };
@@ -273,9 +278,18 @@ pub fn simulate(
             min_distance: None,
             min_joint_margin: None,
             nonholonomic_residual: last_residual,
-            reference_lateral_velocity: lateral,
-            status,
-            solver_iterations,
+            reference_lateral_velocity: diagnostics.reference_lateral_velocity,
+            status: status.name(),
+            solver_iterations: diagnostics.solver_iterations,
+            certificate: diagnostics.certificate,
+            fallback_reason: match status {
+                ControlStatus::FellBack { reason, .. } => Some(reason),
+                _ => None,
+            },
+            unmet: match status {
+                ControlStatus::FellBack { unmet, .. } => unmet,
+                _ => RowKinds::default(),
+            },
             cycle_us,
         };
         if let Err(e) = monitor.fill(&q, t, &mut row) {
@@ -397,6 +411,11 @@ pub struct Summary {
     pub solver_cycles: usize,
     /// QP: wall times of those cycles, µs (null when none).
     pub solver_cycle_time_us: Option<CycleTimes>,
+    /// QP: the worst residual of each part of the certificate over the
+    /// cycles that have one (null for the other laws).
+    pub certificate_worst: Option<Certificate>,
+    /// QP: number of fallback cycles per kind of row they do not satisfy.
+    pub unmet_rows: BTreeMap<String, usize>,
     /// Final configuration.
     pub final_q: Vec<f64>,
     /// Why the run stopped early (null when it completed).
@@ -431,8 +450,12 @@ impl Summary {
             max: t.last().copied().unwrap_or(f64::NAN),
         };
         let mut status_counts = BTreeMap::new();
+        let mut unmet_rows = BTreeMap::new();
         for r in rows {
             *status_counts.entry(r.status.to_string()).or_insert(0) += 1;
+            if !r.unmet.none() {
+                *unmet_rows.entry(r.unmet.names()).or_insert(0) += 1;
+            }
         }
         let after: Vec<f64> = rows.iter().filter(|r| r.t > transient).map(|r| r.error_norm).collect();
         Summary {
@@ -455,6 +478,8 @@ impl Summary {
             cycle_time_us: cycle_times(&times),
             solver_cycles: solver_times.len(),
             solver_cycle_time_us: (!solver_times.is_empty()).then(|| cycle_times(&solver_times)),
+            certificate_worst: rows.iter().filter_map(|r| r.certificate).reduce(|a, b| a.worst(&b)),
+            unmet_rows,
             final_q: rows.last().map_or_else(Vec::new, |r| r.q.clone()),
             error: error.map(|e| e.to_string()),
         }

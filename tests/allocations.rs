@@ -137,39 +137,9 @@ fn pseudo_inverse_and_decomposed_control_cycles_do_not_allocate() {
     }
 }
 
-#[test]
-fn qp_control_cycle_allocations() {
-    let s = tandem::problem::Scenario::from_file(problems_dir().join("..").join("qp_q2_obstacle.toml")).unwrap();
-    use tandem::control::Controller;
-    // (allocations, cycles that called Clarabel, cycles solved by the
-    // working-set check) over the whole 24 s run.
-    let run = |check: bool, guesses: u32| {
-        let mut settings = s.qp_settings().unwrap();
-        settings.solver.unconstrained_check = check;
-        settings.solver.working_set_guesses = guesses;
-        let mut c = s.qp_controller_with(settings).unwrap();
-        let mut q = s.q0.clone();
-        let mut next = q.clone();
-        c.control(&q, 0.0).unwrap();
-        let (mut called, mut working) = (0, 0);
-        let before = allocations();
-        for k in 0..2400 {
-            let cmd = c.control(&q, k as f64 * 0.01).unwrap();
-            s.robot.integrate(&q, &cmd.u, 0.01, &mut next).unwrap();
-            q.copy_from_slice(&next);
-            called += usize::from(c.clarabel_called());
-            working += usize::from(matches!(c.solved_by(), tandem::control::SolvedBy::WorkingSet { .. }));
-        }
-        (allocations() - before, called, working)
-    };
-    let (checks, called_checks, working) = run(true, 20);
-    assert!(working > 0, "the working-set check never applied");
-    let (with_check, called, _) = run(true, 0);
-    let (always, called_always, _) = run(false, 0);
-    assert_eq!(called_always, 2400);
-    assert!(called > 0 && called < 2400, "{called} of 2400 cycles called Clarabel");
-    // Clarabel's own per-solve allocations (its internal timers), measured on
-    // a bare persistent solver: tandem's code must add none.
+/// Allocations of one bare persistent Clarabel solve (its internal
+/// timers), which tandem cannot avoid.
+fn clarabel_allocations_per_solve() -> usize {
     use clarabel::algebra::CscMatrix;
     use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
     let p = CscMatrix::new(2, 2, vec![0, 1, 2], vec![0, 1], vec![1.0, 1.0]);
@@ -193,21 +163,116 @@ fn qp_control_cycle_allocations() {
     for _ in 0..100 {
         bare.solve();
     }
-    let per_solve = (allocations() - b0) / 100;
+    (allocations() - b0) / 100
+}
+
+/// The paper's blackboard line over 2 s with the hard task: the velocity
+/// bounds make the hard QP infeasible for most of the run, so the soft
+/// fallback runs.
+const HARD_SATURATED: &str = r#"
+name = "hard_saturated"
+robot = "robots/pmm2r.toml"
+[initial]
+q = [0.0, 0.0, 0.0, 0.7853981633974483, 1.5707963267948966]
+[task]
+kind = "planar_position"
+gain = 2.0
+[trajectory]
+kind = "line"
+start = [0.2, 0.8, 0.0]
+end = [3.2, 0.8, 0.0]
+duration = 2.0
+time_law = "quintic"
+[controller]
+kind = "qp"
+task = "hard"
+acceleration_max = 3.0
+[simulation]
+dt = 0.01
+duration = 4.0
+integrator = "rk4"
+"#;
+
+#[test]
+fn qp_control_cycle_allocations() {
+    use tandem::control::{Backend, ControlStatus, Controller};
+    use tandem::problem::Scenario;
+    let per_solve = clarabel_allocations_per_solve();
     assert!(per_solve <= 2, "a bare Clarabel solve allocates {per_solve} times");
-    assert_eq!(
-        always,
-        2400 * per_solve,
-        "2400 QP cycles (one solve each) allocated {always} times; Clarabel alone {per_solve} per solve"
-    );
-    assert_eq!(
-        with_check,
-        called * per_solve,
-        "2400 QP cycles ({called} solves) allocated {with_check} times; Clarabel alone {per_solve} per solve"
-    );
-    assert_eq!(
-        checks,
-        called_checks * per_solve,
-        "with the working-set check: {checks} allocations, {called_checks} Clarabel calls"
-    );
+    let dir = problems_dir().join("..");
+    let q2 = Scenario::from_file(dir.join("qp_q2_obstacle.toml")).unwrap();
+    let saturated = Scenario::from_toml_str(HARD_SATURATED, &dir, &dir.join("hard_saturated.toml"), "x").unwrap();
+    // (allocations, Clarabel solves, fallback cycles) over a run that
+    // evaluates the law `stages` times per step (4: as RK4 does) and commits
+    // once per step.
+    let run = |s: &Scenario, backend: Backend, stages: usize, q_start: Option<&[f64]>| {
+        let mut settings = s.qp_settings().unwrap();
+        settings.solver.backend = backend;
+        let mut c = s.qp_controller_with(settings).unwrap();
+        let mut q = q_start.map_or_else(|| s.q0.clone(), <[f64]>::to_vec);
+        let mut next = q.clone();
+        let mut u = vec![0.0; s.robot.n_u()];
+        c.control(&q, 0.0).unwrap();
+        let (mut solves, mut fallbacks) = (0, 0);
+        let before = allocations();
+        for k in 0..400 {
+            let t = k as f64 * 0.01;
+            for stage in 0..stages {
+                let cmd = c.control(&q, t + 0.0025 * stage as f64).unwrap();
+                if stage == 0 {
+                    u.copy_from_slice(&cmd.u);
+                    fallbacks += usize::from(matches!(cmd.status, ControlStatus::FellBack { .. }));
+                }
+                solves += c.clarabel_solves() as usize;
+            }
+            c.commit(&u);
+            s.robot.integrate(&q, &u, 0.01, &mut next).unwrap();
+            q.copy_from_slice(&next);
+        }
+        (allocations() - before, solves, fallbacks)
+    };
+    for (what, s, backend, stages, start, expect_fallbacks) in [
+        ("Q2, active set", &q2, Backend::ActiveSet, 1, None, false),
+        ("Q2, Clarabel", &q2, Backend::Clarabel, 1, None, false),
+        ("Q2, active set, 4 stages", &q2, Backend::ActiveSet, 4, None, false),
+        (
+            "hard saturated, active set, 4 stages",
+            &saturated,
+            Backend::ActiveSet,
+            4,
+            None,
+            true,
+        ),
+        (
+            "hard saturated, Clarabel, 4 stages",
+            &saturated,
+            Backend::Clarabel,
+            4,
+            None,
+            true,
+        ),
+        // q2 far below its limit: the damper demands q̇2 ≥ 2.2 rad/s against
+        // the bound 1.5, the box-only QP answers. (A start inside an
+        // obstacle would add parry's own allocations: its penetration depth
+        // algorithm allocates.)
+        (
+            "Q2 from an infeasible start, active set",
+            &q2,
+            Backend::ActiveSet,
+            1,
+            Some(&[0.0, 0.0, 0.0, 0.785, -0.2][..]),
+            true,
+        ),
+    ] {
+        let (allocated, solves, fallbacks) = run(s, backend, stages, start);
+        assert_eq!(
+            allocated,
+            solves * per_solve,
+            "{what}: {allocated} allocations, {solves} Clarabel solves of {per_solve} each"
+        );
+        assert_eq!(fallbacks > 0, expect_fallbacks, "{what}: {fallbacks} fallback steps");
+        if backend == Backend::Clarabel {
+            assert!(solves >= 400 * stages, "{what}: {solves} solves");
+        }
+    }
 }

@@ -9,8 +9,8 @@ use nalgebra::{DMatrix, DVector};
 use proptest::prelude::{ProptestConfig, Strategy, prop_assert, proptest};
 use tandem::collision::{Obstacle, ObstacleShape};
 use tandem::control::{
-    ControlStatus, Controller, Fallback, ObstacleDamper, PinvController, PinvSettings, QpController, QpSettings,
-    SolvedBy,
+    Backend, ControlStatus, Controller, Fallback, ObstacleDamper, PinvController, PinvSettings, QpController,
+    QpFailure, QpSettings, SolvedBy,
 };
 use tandem::criteria::{Criterion, CriterionKind};
 use tandem::problem::Scenario;
@@ -39,8 +39,9 @@ fn criteria(robot: &tandem::MobileManipulator, rows: TaskRows) -> Vec<Criterion>
     ]
 }
 
-/// QP settings without any inequality and with tight tolerances.
-fn unconstrained(robot: &tandem::MobileManipulator) -> QpSettings {
+/// QP settings without any inequality and with tight tolerances, solved
+/// by `backend`.
+fn unconstrained(robot: &tandem::MobileManipulator, backend: Backend) -> QpSettings {
     let mut s = QpSettings::for_robot(robot);
     s.velocity.lower = vec![f64::NEG_INFINITY; robot.n_u()];
     s.velocity.upper = vec![f64::INFINITY; robot.n_u()];
@@ -48,10 +49,11 @@ fn unconstrained(robot: &tandem::MobileManipulator) -> QpSettings {
     s.solver.tol_gap_abs = 1e-10;
     s.solver.tol_gap_rel = 1e-10;
     s.solver.tol_feas = 1e-10;
-    // Always call Clarabel: the closed forms are what these tests check it against.
-    s.solver.unconstrained_check = false;
+    s.solver.backend = backend;
     s
 }
+
+const BACKENDS: [Backend; 2] = [Backend::ActiveSet, Backend::Clarabel];
 
 const CASES: [(&str, TaskRows); 3] = [
     ("pmm2r.toml", TaskRows::PlanarPosition),
@@ -61,10 +63,10 @@ const CASES: [(&str, TaskRows); 3] = [
 
 #[test]
 fn t1_hard_qp_without_inequalities_is_the_pseudo_inverse_law() {
-    for (file, rows) in CASES {
+    for ((file, rows), backend) in CASES.into_iter().flat_map(|c| BACKENDS.map(|b| (c, b))) {
         let robot = robot_file(file);
         let task = Task::new(rows, &[2.0], 2.0).unwrap();
-        let settings = unconstrained(&robot);
+        let settings = unconstrained(&robot, backend);
         let mut qp = QpController::new(
             &robot,
             task.clone(),
@@ -92,17 +94,18 @@ fn t1_hard_qp_without_inequalities_is_the_pseudo_inverse_law() {
             let b = pinv.control(&q, t).unwrap();
             assert_eq!(a.status, ControlStatus::Solved);
             let err = a.u.iter().zip(&b.u).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
-            assert!(err <= 1e-7, "{file}: ‖η_QP − η_pinv‖∞ = {err:e}");
+            assert!(err <= 1e-7, "{file} {backend:?}: ‖η_QP − η_pinv‖∞ = {err:e}");
+            assert_eq!(qp.clarabel_called(), backend == Backend::Clarabel);
         }
     }
 }
 
 #[test]
 fn t2_weighted_hard_qp_is_the_weighted_pseudo_inverse() {
-    for (file, rows) in CASES {
+    for ((file, rows), backend) in CASES.into_iter().flat_map(|c| BACKENDS.map(|b| (c, b))) {
         let robot = robot_file(file);
         let mut rng = Rng::new(82);
-        let mut settings = unconstrained(&robot);
+        let mut settings = unconstrained(&robot, backend);
         settings.weights = rng.vec(robot.n_u(), 0.2, 5.0);
         let task = Task::new(rows, &[2.0], 2.0).unwrap();
         let mut qp = QpController::new(
@@ -129,17 +132,17 @@ fn t2_weighted_hard_qp_is_the_weighted_pseudo_inverse() {
             let jq = &qinv * j.transpose() * (&j * &qinv * j.transpose()).try_inverse().unwrap();
             let expected = &jq * &b + (DMatrix::identity(n, n) - &jq * &j) * &g;
             let err = (&eta - &expected).abs().max();
-            assert!(err <= 1e-7, "{file}: T2 error {err:e}");
+            assert!(err <= 1e-7, "{file} {backend:?}: T2 error {err:e}");
         }
     }
 }
 
 #[test]
 fn t3_soft_qp_is_damped_least_squares_on_the_residual() {
-    for (file, rows) in CASES {
+    for ((file, rows), backend) in CASES.into_iter().flat_map(|c| BACKENDS.map(|b| (c, b))) {
         let robot = robot_file(file);
         for lambda in [1e2, 1e4, 1e6] {
-            let mut settings = unconstrained(&robot);
+            let mut settings = unconstrained(&robot, backend);
             settings.soft_task = true;
             settings.slack_weight = lambda;
             let task = Task::new(rows, &[2.0], 2.0).unwrap();
@@ -158,17 +161,17 @@ fn t3_soft_qp_is_damped_least_squares_on_the_residual() {
                     .unwrap();
                 let expected = &g + j.transpose() * inner * (&b - &j * &g);
                 let err = (&eta - &expected).abs().max();
-                assert!(err <= 1e-7, "{file} λ = {lambda}: T3 error {err:e}");
+                assert!(err <= 1e-7, "{file} {backend:?} λ = {lambda}: T3 error {err:e}");
             }
         }
     }
 }
 
-/// The scenario's QP controller with the unconstrained check on or off and,
-/// when given, all Clarabel tolerances set to `tol`.
-fn qp_with(s: &Scenario, check: bool, tol: Option<f64>) -> QpController {
+/// The scenario's QP controller with the given backend and, when given, all
+/// Clarabel tolerances set to `tol`.
+fn qp_with(s: &Scenario, backend: Backend, tol: Option<f64>) -> QpController {
     let mut settings = s.qp_settings().unwrap();
-    settings.solver.unconstrained_check = check;
+    settings.solver.backend = backend;
     if let Some(t) = tol {
         settings.solver.tol_gap_abs = t;
         settings.solver.tol_gap_rel = t;
@@ -181,12 +184,20 @@ fn qp_with(s: &Scenario, check: bool, tol: Option<f64>) -> QpController {
 fn persistent_solver_equals_a_fresh_one_over_a_trajectory() {
     use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver};
     let s = scenario("qp_q2_obstacle.toml");
-    let mut qp = qp_with(&s, false, None);
+    let mut qp = qp_with(&s, Backend::Clarabel, None);
     let mut worst: f64 = 0.0;
+    let mut worst_independent: f64 = 0.0;
     let mut binding = 0;
-    drive(&s, 2400, 0.01, |_, t, q| {
+    drive(&s, 2400, 0.01, |k, t, q| {
         let u = qp.control(q, t).unwrap().u.clone();
         assert!(qp.clarabel_called());
+        if k % 20 == 0 {
+            // The same QP assembled independently (slack form over (u, δ)).
+            let (v, status) = spec_soft_qp(&qp, 1e-8);
+            assert_eq!(status, clarabel::solver::SolverStatus::Solved);
+            let d = u.iter().zip(&v).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            worst_independent = worst_independent.max(d);
+        }
         binding += qp.binding_dampers();
         let cp = qp.clarabel_problem();
         let settings = DefaultSettingsBuilder::default()
@@ -206,6 +217,10 @@ fn persistent_solver_equals_a_fresh_one_over_a_trajectory() {
         u
     });
     assert!(worst <= 1e-7, "persistent vs fresh: {worst:e}");
+    assert!(
+        worst_independent <= 1e-5,
+        "persistent vs independent assembly: {worst_independent:e}"
+    );
     assert!(binding > 0, "the trajectory must exercise binding damper rows");
 }
 
@@ -260,24 +275,26 @@ fn condensed_soft_qp_equals_the_spec_slack_form_with_binding_rows() {
     ] {
         let s = scenario(file);
         assert!(s.qp_settings().unwrap().soft_task);
-        let mut qp = qp_with(&s, false, Some(1e-10));
-        let (mut worst, mut compared, mut binding): (f64, usize, usize) = (0.0, 0, 0);
-        let steps = (s.simulation.duration / s.simulation.dt) as usize;
-        drive(&s, steps, s.simulation.dt, |k, t, q| {
-            let cmd = qp.control(q, t).unwrap().clone();
-            if k % 10 == 0 && cmd.status == ControlStatus::Solved {
-                let (u, status) = spec_soft_qp(&qp, 1e-10);
-                assert_eq!(status, clarabel::solver::SolverStatus::Solved);
-                let d = u.iter().zip(&cmd.u).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-                worst = worst.max(d);
-                compared += 1;
-                binding += usize::from(qp.max_violation() > -1e-6);
-            }
-            cmd.u
-        });
-        assert!(compared > 10, "{file}: {compared} comparisons");
-        assert!(binding > 0, "{file}: no comparison with a binding row");
-        assert!(worst <= 1e-6, "{file}: condensed vs slack form {worst:e}");
+        for backend in BACKENDS {
+            let mut qp = qp_with(&s, backend, Some(1e-10));
+            let (mut worst, mut compared, mut binding): (f64, usize, usize) = (0.0, 0, 0);
+            let steps = (s.simulation.duration / s.simulation.dt) as usize;
+            drive(&s, steps, s.simulation.dt, |k, t, q| {
+                let cmd = qp.control(q, t).unwrap().clone();
+                if k % 10 == 0 && cmd.status == ControlStatus::Solved {
+                    let (u, status) = spec_soft_qp(&qp, 1e-10);
+                    assert_eq!(status, clarabel::solver::SolverStatus::Solved);
+                    let d = u.iter().zip(&cmd.u).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                    worst = worst.max(d);
+                    compared += 1;
+                    binding += usize::from(qp.max_violation() > -1e-6);
+                }
+                cmd.u
+            });
+            assert!(compared > 10, "{file}: {compared} comparisons");
+            assert!(binding > 0, "{file}: no comparison with a binding row");
+            assert!(worst <= 1e-6, "{file} {backend:?}: condensed vs slack form {worst:e}");
+        }
     }
 }
 
@@ -316,16 +333,15 @@ fn convexity_margin(qp: &QpController, u: &[f64], other: &[f64]) -> f64 {
 }
 
 #[test]
-fn closed_form_and_working_set_checks_change_nothing_but_skip_clarabel() {
-    // With the checks on, cycles whose closed-form minimiser is feasible, or
-    // whose working-set candidate satisfies the KKT conditions, skip
-    // Clarabel. Each such command must be feasible and at least as good as
-    // the command of a controller that always calls Clarabel, by the margin
-    // strong convexity gives the minimiser u* over any feasible u:
-    // f(u) − f(u*) ≥ ½(u − u*)ᵀH(u − u*). The second field: the file's QP
-    // binds rows, so the working-set path must have produced some commands.
-    // The last case is Q2 with the hard task: K is then Q⁻¹ projected onto
-    // the null space of J̄ (the redundant directions of the PMM-2R).
+fn active_set_and_clarabel_agree_and_every_command_is_certified() {
+    // Along each scenario (driven by the active-set controller), the
+    // active-set and the Clarabel backends reach the same status; the
+    // active-set command carries a certificate that holds, and it is at least
+    // as good as Clarabel's by the margin strong convexity gives the
+    // minimiser u* over any feasible u: f(u) − f(u*) ≥ ½(u − u*)ᵀH(u − u*).
+    // The second field: the file's QP binds rows, so active rows must occur.
+    // The last case is Q2 with the hard task (equality rows in the active
+    // set; a fallback to the soft task would be reported and checked).
     for (file, binds, hard) in [
         ("qp_q2_obstacle.toml", true, false),
         ("qp_q0_equivalence.toml", false, false),
@@ -336,11 +352,10 @@ fn closed_form_and_working_set_checks_change_nothing_but_skip_clarabel() {
         ("qp_q2_obstacle.toml", true, true),
     ] {
         let s = scenario(file);
-        let solver = s.qp_settings().unwrap().solver;
-        assert!(solver.unconstrained_check && solver.working_set_guesses > 0);
-        let build = |check: bool| {
+        assert_eq!(s.qp_settings().unwrap().solver.backend, Backend::ActiveSet);
+        let build = |backend: Backend| {
             let mut settings = s.qp_settings().unwrap();
-            settings.solver.unconstrained_check = check;
+            settings.solver.backend = backend;
             settings.solver.tol_gap_abs = 1e-9;
             settings.solver.tol_gap_rel = 1e-9;
             settings.solver.tol_feas = 1e-9;
@@ -349,70 +364,83 @@ fn closed_form_and_working_set_checks_change_nothing_but_skip_clarabel() {
             }
             s.qp_controller_with(settings).unwrap()
         };
-        let mut with_check = build(true);
-        let mut always = build(false);
+        let mut fast = build(Backend::ActiveSet);
+        let mut reference = build(Backend::Clarabel);
         let file = if hard {
             format!("{file} (hard)")
         } else {
             file.to_string()
         };
-        let (mut worst, mut worst_margin, mut close) = (0.0_f64, f64::NEG_INFINITY, 0);
-        let (mut closed, mut working, mut called) = (0, 0, 0);
+        let (mut worst, mut worst_margin, mut compared) = (0.0_f64, f64::NEG_INFINITY, 0);
+        let (mut closed, mut active, mut called, mut fell_back) = (0, 0, 0, 0);
         let steps = (s.simulation.duration / s.simulation.dt) as usize;
         drive(&s, steps, s.simulation.dt, |k, t, q| {
-            let a = with_check.control(q, t).unwrap().clone();
-            let b = always.control(q, t).unwrap().clone();
-            assert_eq!(a.status, b.status, "{file} step {k}");
-            assert_eq!(always.solved_by(), SolvedBy::Clarabel);
-            match with_check.solved_by() {
+            let a = fast.step(q, t).unwrap().clone();
+            let b = reference.step(q, t).unwrap().clone();
+            assert_eq!(a.status.name(), b.status.name(), "{file} step {k}");
+            match fast.solved_by() {
                 SolvedBy::ClosedForm => closed += 1,
-                SolvedBy::WorkingSet { rows } => {
+                SolvedBy::ActiveSet { active: rows, .. } => {
                     assert!(rows > 0);
-                    working += 1;
+                    active += 1;
                 }
                 SolvedBy::Clarabel => called += 1,
+                SolvedBy::Fallback => panic!("{file} step {k}: no QP answered"),
             }
-            assert_eq!(
-                with_check.clarabel_called(),
-                with_check.solved_by() == SolvedBy::Clarabel
-            );
-            let d = a.u.iter().zip(&b.u).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
-            worst = worst.max(d);
-            close += usize::from(d <= 1e-7);
-            if !with_check.clarabel_called() {
-                assert_eq!(a.status, ControlStatus::Solved);
-                assert_eq!(with_check.iterations(), 0);
-                assert!(with_check.max_violation() <= 1e-9, "{file} step {k}");
-                assert!(always.max_violation() <= 1e-7, "{file} step {k}");
+            assert_eq!(fast.clarabel_called(), fast.solved_by() == SolvedBy::Clarabel);
+            let cert = a.diagnostics.certificate.expect("a QP command has a certificate");
+            assert!(cert.certified(), "{file} step {k}: {cert:?}");
+            match a.status {
+                ControlStatus::Solved => assert!(fast.max_violation() <= 1e-7, "{file} step {k}"),
+                ControlStatus::FellBack {
+                    fallback: Fallback::SoftTask,
+                    reason: QpFailure::Infeasible,
+                    ..
+                } => {
+                    assert!(hard, "{file} step {k}: only the hard task falls back");
+                    fell_back += 1;
+                }
+                other => panic!("{file} step {k}: {other:?}"),
+            }
+            if a.status == ControlStatus::Solved {
+                let d = a.u.iter().zip(&b.u).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+                worst = worst.max(d);
+                compared += 1;
                 // Clarabel's command may violate rows by ~1e−9, which can put
                 // its cost below the minimum by about that much times the
                 // multipliers; the tolerance is relative to the cost.
-                let margin = convexity_margin(&with_check, &a.u, &b.u);
+                let margin = convexity_margin(&fast, &a.u, &b.u);
                 worst_margin = worst_margin.max(margin);
                 assert!(margin <= 1e-9, "{file} step {k}: relative margin {margin:e}");
             }
             a.u
         });
         eprintln!(
-            "{file}: {closed} closed form, {working} working set, {called} Clarabel; max |Δu| {worst:e}, \
-             {close} of {steps} within 1e-7, worst relative margin {worst_margin:e}"
+            "{file}: {closed} closed form, {active} active set, {called} Clarabel, {fell_back} fallbacks; \
+             max |Δu| {worst:e} over {compared}, worst relative margin {worst_margin:e}"
         );
         assert!(closed > 0, "{file}: the closed form never applied");
+        assert_eq!(
+            called, 0,
+            "{file}: the active set certifies every cycle of the shipped scenarios"
+        );
         if binds {
-            assert!(working > 0, "{file}: the working-set check never applied");
+            assert!(active > 0, "{file}: no active row");
         }
         // Without binding rows the closed form is T3 and Clarabel is
         // accurate: the commands agree outright. (With binding rows and a
         // cost near 0, Clarabel's absolute gap test stops up to ~1e−5 away
         // in u, inside the feasible set: Q2b.)
         if !binds {
-            assert!(worst <= 1e-7, "{file}: checks on vs off {worst:e}");
+            assert!(worst <= 1e-7, "{file}: active set vs Clarabel {worst:e}");
         }
     }
 }
 
 fn run(s: &Scenario) -> (Vec<LogRow>, usize, usize, f64) {
-    // Runs with the scenario's QP controller, recording damper activity.
+    // Runs with the scenario's QP controller, recording damper activity and
+    // the worst row violation of the cycles labelled `solved`, measured
+    // again on the rows the controller exposes.
     let mut qp = s.qp_controller().unwrap();
     let mut monitor = s.monitor().unwrap();
     let mut active = 0;
@@ -435,8 +463,16 @@ fn run(s: &Scenario) -> (Vec<LogRow>, usize, usize, f64) {
             self.qp.control(q, t)?;
             *self.active += self.qp.active_dampers();
             *self.binding += usize::from(self.qp.binding_dampers() > 0);
-            *self.worst = self.worst.max(self.qp.max_violation());
+            let cmd = self.qp.last_command();
+            assert_eq!(cmd.status, ControlStatus::Solved, "t = {t}");
+            let (g, h) = self.qp.inequalities();
+            let lhs = &g * DVector::from_column_slice(&cmd.u);
+            let violation = lhs.iter().zip(&h).map(|(l, h)| l - h).fold(f64::NEG_INFINITY, f64::max);
+            *self.worst = self.worst.max(violation);
             Ok(self.qp.last_command())
+        }
+        fn commit(&mut self, u: &[f64]) {
+            self.qp.commit(u);
         }
     }
     let mut probe = Probe {
@@ -469,7 +505,7 @@ fn q2_dampers_keep_the_robot_clear_and_track() {
     assert!(worst <= 1e-6, "max row violation {worst:e}");
     let e = max_error_after(&rows, 3.0);
     assert!(e <= 1e-3, "max‖e‖ (t > 3 s) = {e:e}");
-    assert!(rows.iter().all(|r| r.status == "solved" || r.status == "almost_solved"));
+    assert!(rows.iter().all(|r| r.status == "solved"));
     // Joint limits hold after integration: q2 ≥ 0.3 + ρ_s − tol.
     assert!(rows.iter().all(|r| r.q[4] >= 0.35 - 1e-3));
 }
@@ -490,6 +526,10 @@ fn q3_joint_damper_prevents_the_g3_pathology() {
     let w = rows.iter().map(|r| r.manipulability).sum::<f64>() / rows.len() as f64;
     assert!((w - 1.522).abs() < 2e-3 && w > 1.038, "mean w = {w}");
     let q2 = rows.iter().map(|r| r.q[4]).fold(f64::INFINITY, f64::min);
+    // Under ZOH the damper row −q̇2 ≤ ξ(q2 − q_min − ρ_s)/(ρ_i − ρ_s) gives
+    // q2(k+1) − 0.55 ≥ (1 − dt ξ/(ρ_i − ρ_s))(q2(k) − 0.55): q2 never goes
+    // below q_min + ρ_s = 0.55 (up to the rows' tolerance times dt).
+    assert!(q2 >= 0.55 - 1e-8, "min q2 = {q2}");
     assert!((q2 - 0.550).abs() < 1e-3, "min q2 = {q2}");
     assert!(max_error_after(&rows, 3.0) <= 1e-3 && binding > 0);
 }
@@ -524,31 +564,74 @@ fn an_obstacle_on_the_path_with_the_hard_task_falls_back() {
         gain: 1.0,
         max_rows: None,
     });
-    let mut qp = QpController::new(&robot, task, reference, vec![], vec![ball], settings).unwrap();
-    let mut q = vec![0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_4, std::f64::consts::FRAC_PI_2];
-    let mut next = q.clone();
-    let mut fell_back = 0;
-    for k in 0..1000 {
-        let cmd = qp.control(&q, k as f64 * 0.01).unwrap().clone();
-        assert!(cmd.u.iter().all(|v| v.is_finite()));
-        if let ControlStatus::FellBack { fallback, reason } = cmd.status {
-            assert_eq!(fallback, Fallback::SoftTask, "reason {reason}");
-            assert!(
-                reason.contains("Infeasible") || reason.contains("Almost") || reason.contains("Iterations"),
-                "{reason}"
-            );
-            fell_back += 1;
+    for backend in BACKENDS {
+        let mut settings = settings.clone();
+        settings.solver.backend = backend;
+        let mut qp = QpController::new(
+            &robot,
+            task.clone(),
+            reference.clone(),
+            vec![],
+            vec![ball.clone()],
+            settings,
+        )
+        .unwrap();
+        let mut q = vec![0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_4, std::f64::consts::FRAC_PI_2];
+        let mut next = q.clone();
+        let (mut fell_back, mut solved, mut d_min) = (0, 0, f64::INFINITY);
+        for k in 0..1000 {
+            let cmd = qp.step(&q, k as f64 * 0.01).unwrap().clone();
+            assert!(cmd.u.iter().all(|v| v.is_finite()));
+            d_min = d_min.min(qp.tracking().world().unwrap().min_distance().unwrap());
+            match cmd.status {
+                ControlStatus::FellBack {
+                    fallback,
+                    reason,
+                    unmet,
+                } => {
+                    assert_eq!(fallback, Fallback::SoftTask, "{backend:?} step {k}: {reason}");
+                    assert_eq!(reason, QpFailure::Infeasible, "{backend:?} step {k}");
+                    assert!(unmet.none(), "{backend:?} step {k}: the soft task keeps every row");
+                    fell_back += 1;
+                }
+                ControlStatus::Solved => {
+                    // Every row and the task equality J̄η = b, checked on
+                    // the data the cycle exposes.
+                    solved += 1;
+                    let (g, h) = qp.inequalities();
+                    let u = DVector::from_column_slice(&cmd.u);
+                    let worst = (&g * &u)
+                        .iter()
+                        .zip(&h)
+                        .map(|(l, h)| l - h)
+                        .fold(f64::NEG_INFINITY, f64::max);
+                    assert!(worst <= 1e-7, "{backend:?} step {k}: row violated by {worst:e}");
+                    let tr = qp.tracking();
+                    let j = tr.task_jacobian();
+                    let eta = DVector::from_column_slice(cmd.eta());
+                    let b = DVector::from_column_slice(tr.velocity_reference());
+                    let eq = (j * eta - &b).abs().max();
+                    assert!(
+                        eq <= 1e-7 * (1.0 + b.abs().max()),
+                        "{backend:?} step {k}: ‖J̄η − b‖ = {eq:e}"
+                    );
+                }
+                other => panic!("{backend:?} step {k}: {other:?}"),
+            }
+            robot.integrate(&q, &cmd.u, 0.01, &mut next).unwrap();
+            q.copy_from_slice(&next);
         }
-        robot.integrate(&q, &cmd.u, 0.01, &mut next).unwrap();
-        q.copy_from_slice(&next);
+        assert!(
+            fell_back > 0 && solved > 0,
+            "{backend:?}: {fell_back} fallbacks, {solved} solved"
+        );
+        // The dampers' stopping distance holds along the whole run (ZOH).
+        assert!(d_min >= 0.1 - 1e-3, "{backend:?}: d_min = {d_min}");
     }
-    assert!(fell_back > 0, "the hard task must become infeasible at the obstacle");
-    let d = qp.tracking().world().unwrap().min_distance().unwrap();
-    assert!(d > 0.0, "the soft fallback still keeps clear: d = {d}");
 }
 
 #[test]
-fn conflicting_inequalities_fall_back_to_the_damped_law_within_bounds() {
+fn conflicting_inequalities_fall_back_to_the_box_only_qp_within_bounds() {
     // q2 starts below its lower limit: the damper demands q̇2 ≥ 3 rad/s while
     // the velocity bound allows 1.5 rad/s — no u satisfies both, even with a
     // soft task.
@@ -558,11 +641,14 @@ fn conflicting_inequalities_fall_back_to_the_damped_law_within_bounds() {
     let cmd = qp.control(&q, 0.0).unwrap().clone();
     match cmd.status {
         ControlStatus::FellBack {
-            fallback: Fallback::DampedPseudoInverse,
-            reason,
-        } => assert!(reason.contains("Infeasible"), "{reason}"),
-        other => panic!("expected the damped fallback, got {other:?}"),
+            fallback: Fallback::BoxOnly,
+            reason: QpFailure::Infeasible,
+            unmet,
+        } => assert!(unmet.joint_limits && !unmet.velocity && !unmet.obstacles, "{unmet:?}"),
+        other => panic!("expected the box-only fallback, got {other:?}"),
     }
+    // The box-only QP is certified for its own rows.
+    assert!(cmd.diagnostics.certificate.unwrap().certified());
     let (lo, hi) = (&qp.settings().velocity.lower, &qp.settings().velocity.upper);
     assert!(
         cmd.u
@@ -673,25 +759,55 @@ proptest! {
         jl.min[1] = 0.3;
         jl.max[1] = 2.8;
         settings.joint_limits = Some(jl);
+        let mut world = tandem::collision::CollisionWorld::new(&robot, vec![disc.clone()]).unwrap();
+        let mut kin = tandem::Kinematics::new(&robot);
         let mut qp = QpController::new(&robot, task, reference, vec![], vec![disc], settings).unwrap();
         let mut q = q_start.clone();
         let mut next = q.clone();
+        let mut probe = q.clone();
         let mut binding = 0;
         let mut dmin = f64::INFINITY;
+        let distance = |world: &mut tandem::collision::CollisionWorld, kin: &mut tandem::Kinematics, q: &[f64]| {
+            kin.update(q).unwrap();
+            world.update(kin, 0.0).unwrap();
+            world.min_distance().unwrap()
+        };
         for k in 0..1100 {
-            let cmd = qp.control(&q, k as f64 * 0.01).unwrap().clone();
-            let ok = matches!(cmd.status, ControlStatus::Solved | ControlStatus::AlmostSolved);
-            prop_assert!(ok, "status {:?}", cmd.status);
-            prop_assert!(qp.max_violation() <= 1e-6, "row violated by {}", qp.max_violation());
-            let (g, h) = qp.inequalities();
-            let u = DVector::from_column_slice(&cmd.u);
-            let lhs = &g * &u;
-            prop_assert!(lhs.iter().zip(&h).all(|(l, h)| *l <= h + 1e-6));
+            let cmd = qp.step(&q, k as f64 * 0.01).unwrap().clone();
+            prop_assert!(cmd.status == ControlStatus::Solved, "status {:?}", cmd.status);
+            let u = &cmd.u;
+            // The rows built independently, from their definitions:
+            // velocity bounds |v| ≤ 0.5, |ω| ≤ 1, |q̇| ≤ 1.5 (the robot's);
+            let bounds = [0.5, 1.0, 1.5, 1.5];
+            for (i, b) in bounds.iter().enumerate() {
+                prop_assert!(u[i].abs() <= b + 1e-7, "u[{i}] = {} beyond {b}", u[i]);
+            }
+            // the joint damper on q2 ∈ [0.3, 2.8], ρ_i = 0.3, ρ_s = 0.05, ξ = 1;
+            if q[4] - 0.3 < 0.3 {
+                prop_assert!(-u[3] <= (q[4] - 0.3 - 0.05) / 0.25 + 1e-7, "lower damper of q2");
+            }
+            if 2.8 - q[4] < 0.3 {
+                prop_assert!(u[3] <= (2.8 - q[4] - 0.05) / 0.25 + 1e-7, "upper damper of q2");
+            }
+            // the obstacle damper ḋ ≥ −ξ(d − d_s)/(d_i − d_s), ḋ by a central
+            // finite difference of parry's distance along S(q)u (at the
+            // platform's scale the distance is smooth away from contact).
+            let d = distance(&mut world, &mut kin, &q);
+            if d < 0.3 {
+                let h = 1e-6;
+                probe.copy_from_slice(&step(&robot, &q, u, h));
+                let dp = distance(&mut world, &mut kin, &probe);
+                probe.copy_from_slice(&step(&robot, &q, u, -h));
+                let dm = distance(&mut world, &mut kin, &probe);
+                let ddot = (dp - dm) / (2.0 * h);
+                prop_assert!(ddot >= -(d - 0.1) / 0.2 - 1e-5, "ḋ = {ddot} at d = {d}");
+            }
             binding += usize::from(qp.binding_dampers() > 0);
-            robot.integrate(&q, &cmd.u, 0.01, &mut next).unwrap();
+            robot.integrate(&q, u, 0.01, &mut next).unwrap();
             q.copy_from_slice(&next);
             dmin = dmin.min(qp.tracking().world().unwrap().min_distance().unwrap());
-            prop_assert!(q[4] >= 0.3 - 1e-9 && q[4] <= 2.8 + 1e-9, "q2 = {} left its limits", q[4]);
+            // Under ZOH the damper keeps q2 at least ρ_s inside its limits.
+            prop_assert!(q[4] >= 0.35 - 1e-8 && q[4] <= 2.75 + 1e-8, "q2 = {} left its limits", q[4]);
         }
         prop_assert!(dmin >= 0.1 - 1e-3, "closer than d_s: {dmin}");
         prop_assert!(binding > 0, "no damper row was binding: the case proves nothing");
@@ -717,10 +833,23 @@ fn s1_qp_keeps_clear_of_the_table_where_the_pseudo_inverse_does_not() {
             .filter_map(|r| r.min_joint_margin)
             .fold(f64::INFINITY, f64::min);
         let slip = out.rows.iter().map(|r| r.nonholonomic_residual).fold(0.0, f64::max);
-        (d, joints, slip)
+        (d, joints, slip, out.rows)
     };
-    let (d_pinv, _, _) = run_min("s1_whiteboard_pinv.toml");
-    let (d_qp, joints_qp, slip_qp) = run_min("s1_whiteboard_qp.toml");
+    let (d_pinv, _, _, _) = run_min("s1_whiteboard_pinv.toml");
+    let (d_qp, joints_qp, slip_qp, rows) = run_min("s1_whiteboard_qp.toml");
+    // u ≡ 0 would keep clear too: the QP must also track. Up to t = 10 s
+    // (before the base is trapped between the table and the board) the pen
+    // follows the line to 1 mm, and it covers more than 1 m of it.
+    let e = rows
+        .iter()
+        .filter(|r| r.t > 1.0 && r.t <= 10.0)
+        .map(|r| r.error_norm)
+        .fold(0.0, f64::max);
+    assert!(e <= 1e-3, "S1-qp tracking error up to 10 s: {e}");
+    let y0 = rows[0].xi[1];
+    let travelled = rows.iter().map(|r| r.xi[1] - y0).fold(0.0, f64::max);
+    assert!(travelled >= 1.0, "the pen moved {travelled} m along the line");
+    assert!(rows.iter().all(|r| r.status == "solved"));
     assert!(
         d_pinv < 0.0,
         "the pseudo-inverse variant should hit the table: d_min = {d_pinv}"
@@ -730,30 +859,33 @@ fn s1_qp_keeps_clear_of_the_table_where_the_pseudo_inverse_does_not() {
 }
 
 #[test]
-fn solver_table_sets_the_checks() {
-    // `[controller.solver]` keys reach the settings: without working-set
-    // guesses Q3 calls Clarabel where its closed form violates a row; with
-    // the default it never does.
+fn solver_table_sets_the_backend() {
+    // `[controller.solver]` keys reach the settings: with backend =
+    // "clarabel" every Q3 cycle calls Clarabel; with the default active-set
+    // backend none does (every Q3 cycle is certified without it).
     let path = problems_dir().join("..").join("qp_q3_manipulability.toml");
     let text = std::fs::read_to_string(&path).unwrap();
-    let text = format!("{text}\n[controller.solver]\nworking_set_guesses = 0\ntolerance = 1e-9\n");
+    let text = format!("{text}\n[controller.solver]\nbackend = \"clarabel\"\ntolerance = 1e-9\n");
     let s = Scenario::from_toml_str(&text, &problems_dir().join(".."), &path, "q3").unwrap();
     let solver = s.qp_settings().unwrap().solver;
-    assert_eq!(solver.working_set_guesses, 0);
-    assert!(solver.unconstrained_check && solver.tol_feas == 1e-9);
+    assert_eq!(solver.backend, Backend::Clarabel);
+    assert!(solver.tol_feas == 1e-9);
     let count = |s: &Scenario| {
         let mut qp = s.qp_controller().unwrap();
         let mut called = 0;
         drive(s, 600, s.simulation.dt, |_, t, q| {
-            let u = qp.control(q, t).unwrap().u.clone();
+            let u = qp.step(q, t).unwrap().u.clone();
             called += usize::from(qp.clarabel_called());
             u
         });
         called
     };
-    assert!(count(&s) > 100);
+    assert_eq!(count(&s), 600);
     assert_eq!(count(&scenario("qp_q3_manipulability.toml")), 0);
-    let bad = text.replace("working_set_guesses = 0", "working_set_guesses = -1");
+    let bad = text.replace("backend = \"clarabel\"", "backend = \"simplex\"");
+    let err = Scenario::from_toml_str(&bad, &problems_dir().join(".."), &path, "q3").unwrap_err();
+    assert!(err.to_string().contains("simplex"), "{err}");
+    let bad = text.replace("backend = \"clarabel\"", "working_set_guesses = 3");
     let err = Scenario::from_toml_str(&bad, &problems_dir().join(".."), &path, "q3").unwrap_err();
     assert!(err.to_string().contains("working_set_guesses"), "{err}");
 }
@@ -766,14 +898,15 @@ fn loop_state_set_replays_a_closed_loop_run_with_binding_rows() {
     assert_eq!(b.states.len(), 400);
     // Consecutive states of one run: q_{k+1} = integrate(q_k, u_k, dt) with
     // the command of the benchmark's QP, replayed here.
-    let mut working = 0;
+    let mut active = 0;
     let mut next = b.states[0].clone();
     for k in 0..399 {
         assert!((b.times[k] - k as f64 * LOOP_PERIOD).abs() < 1e-12);
         let (q, t) = (b.states[k].clone(), b.times[k]);
         let u = b.qp.control(&q, t).unwrap().u.clone();
         let forced = b.qp_every_cycle.control(&q, t).unwrap().u.clone();
-        working += usize::from(matches!(b.qp.solved_by(), SolvedBy::WorkingSet { .. }));
+        active += usize::from(matches!(b.qp.solved_by(), SolvedBy::ActiveSet { .. }));
+        assert_eq!(b.qp.last_command().status, ControlStatus::Solved);
         robot.integrate(&q, &u, LOOP_PERIOD, &mut next).unwrap();
         let step = next
             .iter()
@@ -781,14 +914,14 @@ fn loop_state_set_replays_a_closed_loop_run_with_binding_rows() {
             .map(|(a, c)| (a - c).abs())
             .fold(0.0, f64::max);
         assert!(step <= 1e-12, "state {} is not the integrated command: {step:e}", k + 1);
-        // The checks' command is feasible and, against Clarabel's (default
-        // tolerances), at least as good by the strong-convexity margin (see
-        // `closed_form_and_working_set_checks_change_nothing_but_skip_clarabel`).
+        // The active-set command is feasible and, against Clarabel's
+        // (default tolerances), at least as good by the strong-convexity
+        // margin (see `active_set_and_clarabel_agree_and_every_command_is_certified`).
         assert!(b.qp.max_violation() <= 1e-9);
         let margin = convexity_margin(&b.qp, &u, &forced);
         assert!(margin <= 1e-8, "step {k}: relative margin {margin:e}");
     }
-    assert!(working >= 40, "only {working} cycles with binding rows");
+    assert!(active >= 40, "only {active} cycles with binding rows");
 }
 
 #[test]
@@ -815,6 +948,22 @@ fn capped_obstacle_rows_take_the_closest_pairs() {
         );
         let within = d.iter().filter(|x| **x < 0.3).count().min(8);
         assert_eq!(active, within, "h = {h:?}");
+        // The rows are those of the k smallest distances: each active row's
+        // h = ξ(d − d_s)/(d_i − d_s) (static obstacles) gives its distance
+        // back, and the sorted row distances are the smallest ones.
+        let o = b.qp.settings().obstacles.unwrap();
+        let mut from_rows: Vec<f64> = (18..26)
+            .filter(|&r| h[r] != 1.0)
+            .map(|r| o.stopping + h[r] * (o.influence - o.stopping) / o.gain)
+            .collect();
+        from_rows.sort_by(f64::total_cmp);
+        for (x, y) in from_rows.iter().zip(&d) {
+            assert!(
+                (x - y).abs() <= 1e-12,
+                "row distances {from_rows:?} vs smallest {:?}",
+                &d[..8]
+            );
+        }
     }
 }
 
@@ -872,15 +1021,17 @@ fn compare_and_bench_commands() {
         // The forced controller calls Clarabel every cycle.
         assert!(v["qp_iterations_median"].as_f64().unwrap() >= 1.0);
         let fraction = v["qp_solver_fraction"].as_f64().unwrap();
-        let working = v["qp_working_set_fraction"].as_f64().unwrap();
+        let working = v["qp_active_set_fraction"].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&fraction) && (0.0..=1.0).contains(&working));
         assert!(fraction + working <= 1.0);
+        assert!(v["qp_certificate_us"]["median"].as_f64().unwrap() > 0.0);
+        let statuses = v["qp_status_counts"].as_object().unwrap();
+        let counted: u64 = statuses.values().map(|n| n.as_u64().unwrap()).sum();
+        assert_eq!(counted, cycles.parse::<u64>().unwrap());
         if states == "saturated" {
             // Task errors of metres: the velocity bounds bind, so the closed
-            // form is not the solution; Clarabel or the working set is.
+            // form is not the solution; the active set (or Clarabel) is.
             assert!(fraction + working > 0.5, "{fraction} + {working}");
-            assert!(fraction > 0.0, "random states: some need Clarabel");
-            assert!(v["qp_solver_cycle_us"]["median"].as_f64().unwrap() > 0.0);
         }
         if states == "loop" {
             assert!(working > 0.1, "the loop's dampers must bind: {working}");
@@ -903,27 +1054,47 @@ fn compare_and_bench_commands() {
 }
 
 #[test]
-fn acceleration_limits_bound_the_change_of_command() {
-    let mut s = scenario("qp_q2_obstacle.toml");
-    s.controller.acceleration_max = Some(tandem::problem::Gain::Scalar(2.0));
-    let mut qp = s.qp_controller().unwrap();
-    let mut q = s.q0.clone();
-    let mut next = q.clone();
-    let mut prev = vec![0.0; s.robot.n_u()];
-    let mut limited = 0;
-    for k in 0..600 {
-        let u = qp.step(&q, k as f64 * 0.01).unwrap().u.clone();
-        for (a, b) in u.iter().zip(&prev) {
-            assert!((a - b).abs() <= 2.0 * 0.01 + 1e-6, "step {k}: |Δu| = {}", (a - b).abs());
-            if (a - b).abs() > 2.0 * 0.01 - 1e-6 {
-                limited += 1;
+fn acceleration_limits_hold_step_to_step_under_both_integrators() {
+    // The limit is relative to the previous *step's* command: RK4 stage
+    // evaluations must not advance it. Checked on the logged commands of
+    // every pair of consecutive certified steps.
+    for (integrator, limit) in [
+        (tandem::sim::Integrator::Zoh, 2.0),
+        (tandem::sim::Integrator::Rk4, 2.0),
+        (tandem::sim::Integrator::Zoh, 0.5),
+        (tandem::sim::Integrator::Rk4, 0.5),
+    ] {
+        let mut s = scenario("qp_q2_obstacle.toml");
+        s.controller.acceleration_max = Some(tandem::problem::Gain::Scalar(limit));
+        s.simulation.integrator = integrator;
+        s.simulation.duration = 12.0;
+        let mut qp = s.qp_controller().unwrap();
+        let mut m = s.monitor().unwrap();
+        let out = simulate(&mut qp, &mut m, &s.q0, &s.simulation, &mut |_| {}).unwrap();
+        assert!(out.error.is_none());
+        let dt = s.simulation.dt;
+        let (mut limited, mut pairs, mut worst) = (0, 0, 0.0_f64);
+        for w in out.rows.windows(2) {
+            if w[0].status != "solved" || w[1].status != "solved" {
+                continue;
+            }
+            pairs += 1;
+            for (a, b) in w[1].u.iter().zip(&w[0].u) {
+                let rate = (a - b).abs() / dt;
+                worst = worst.max(rate);
+                assert!(rate <= limit + 1e-5, "{integrator:?} t = {}: |Δu|/dt = {rate}", w[1].t);
+                limited += usize::from(rate > limit - 1e-5);
             }
         }
-        prev = u.clone();
-        s.robot.integrate(&q, &u, 0.01, &mut next).unwrap();
-        q.copy_from_slice(&next);
+        assert!(
+            pairs > out.rows.len() / 2,
+            "{integrator:?} {limit}: {pairs} certified pairs"
+        );
+        assert!(
+            limited > 0,
+            "{integrator:?} {limit}: the limit never acted (worst {worst})"
+        );
     }
-    assert!(limited > 0, "the limit never acted");
 }
 
 #[test]
@@ -957,7 +1128,7 @@ fn time_limit_applies_per_solve_not_to_the_solver_lifetime() {
     // are tolerated: a single solve can be preempted on a shared machine.
     let s = scenario("qp_q2_obstacle.toml");
     let mut settings = s.qp_settings().unwrap();
-    settings.solver.unconstrained_check = false;
+    settings.solver.backend = Backend::Clarabel;
     settings.solver.time_limit = 0.01;
     let mut qp = s.qp_controller_with(settings).unwrap();
     let started = std::time::Instant::now();
@@ -985,19 +1156,23 @@ fn logs_and_summaries_count_the_cycles_that_call_clarabel() {
         let summary = tandem::sim::Summary::from_rows(&s.name, c.name(), &task, &out.rows, None);
         (out.rows, summary)
     };
-    // Without working-set guesses, so that Q2's binding cycles call Clarabel.
-    let mut settings = s.qp_settings().unwrap();
-    settings.solver.working_set_guesses = 0;
-    let (rows, summary) = run(&mut s.qp_controller_with(settings).unwrap());
-    let called = rows.iter().filter(|r| r.solver_iterations.is_some()).count();
-    assert!(called > 0 && called < rows.len(), "{called} of {}", rows.len());
-    assert_eq!(summary.solver_cycles, called);
-    assert!(summary.solver_cycle_time_us.is_some());
-    assert!(rows.iter().filter_map(|r| r.solver_iterations).all(|n| n >= 1));
-    let (rows, summary) = run(&mut qp_with(&s, false, None));
-    assert!(rows.iter().all(|r| r.solver_iterations.is_some()));
-    assert_eq!(summary.solver_cycles, rows.len());
-    let (rows, summary) = run(&mut s.pinv_controller().unwrap());
+    // The active set certifies every Q2 cycle: no Clarabel call, and every
+    // row carries a certificate that holds.
+    let (rows, summary) = run(&mut s.qp_controller().unwrap());
     assert!(rows.iter().all(|r| r.solver_iterations.is_none()));
+    assert_eq!((summary.solver_cycles, summary.solver_cycle_time_us.clone()), (0, None));
+    assert!(rows.iter().all(|r| r.certificate.is_some_and(|c| c.certified())));
+    let worst = summary.certificate_worst.unwrap();
+    assert!(worst.certified() && worst.primal <= 1e-7, "{worst:?}");
+    let (rows, summary) = run(&mut qp_with(&s, Backend::Clarabel, None));
+    assert!(rows.iter().all(|r| r.solver_iterations.is_some_and(|n| n >= 1)));
+    assert_eq!(summary.solver_cycles, rows.len());
+    assert!(summary.solver_cycle_time_us.is_some());
+    let (rows, summary) = run(&mut s.pinv_controller().unwrap());
+    assert!(
+        rows.iter()
+            .all(|r| r.solver_iterations.is_none() && r.certificate.is_none())
+    );
     assert_eq!((summary.solver_cycles, summary.solver_cycle_time_us), (0, None));
+    assert!(summary.certificate_worst.is_none());
 }

@@ -5,17 +5,21 @@
 //! whose `status` says how the command was obtained; `Err` is reserved for
 //! misuse (a q of the wrong length, NaN in q). A command never holds NaN.
 
+pub mod active_set;
+mod certificate;
 mod decomposed;
 mod pinv;
 mod qp;
 mod tracking;
 pub mod transverse;
 
+pub use certificate::{Certificate, primal_residual};
+
 pub use decomposed::{DecomposedController, DecomposedSettings, HeadingLaw, PlatformPlanner};
 pub use pinv::{PinvController, PinvSettings, PseudoInverse, SINGULAR_FALLBACK_MU};
 pub use qp::{
-    AccelerationLimit, JointLimitDamper, ObstacleDamper, QpController, QpSettings, SolvedBy, SolverSettings,
-    VelocityBounds, WheelSpeedLimits,
+    AccelerationLimit, Backend, ClarabelProblem, JointLimitDamper, ObstacleDamper, QpController, QpSettings, SolvedBy,
+    SolverSettings, VelocityBounds, WheelSpeedLimits,
 };
 pub use tracking::{EXACT_DISTANCE_REACH, Tracking};
 
@@ -40,18 +44,90 @@ pub enum ControlStatus {
     },
     /// The law produced a non-finite value; the command is a safe stop u = 0.
     SafeStop,
-    /// QP solved (Clarabel status `Solved`).
+    /// QP solved: the command's KKT certificate holds (every row, the task
+    /// equality of a hard task, dual feasibility, stationarity and
+    /// complementarity; see [`Certificate`]), whichever solver produced it.
     Solved,
-    /// QP solved to reduced accuracy (Clarabel `AlmostSolved`), residuals and
-    /// constraint rows checked.
-    AlmostSolved,
-    /// The QP failed; the command comes from a fallback.
+    /// Every row of the QP holds, but optimality could not be certified.
+    Feasible,
+    /// The QP could not be solved; the command comes from a fallback.
     FellBack {
         /// What produced the command.
         fallback: Fallback,
-        /// The Clarabel status of the failed solve (e.g. `PrimalInfeasible`).
-        reason: &'static str,
+        /// Why the QP before the fallback chain failed.
+        reason: QpFailure,
+        /// The kinds of the primary QP's rows that the command does not
+        /// satisfy (all false: every row holds).
+        unmet: RowKinds,
     },
+}
+
+/// Why a QP gave no usable command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QpFailure {
+    /// The rows cannot all hold (a Farkas certificate of the active-set
+    /// method, or Clarabel's `PrimalInfeasible`).
+    Infeasible,
+    /// A command was returned but did not pass its certificate (a row
+    /// broken, or optimality unproved with no feasible command).
+    Uncertified,
+    /// The active-set method gave no answer and neither did Clarabel.
+    ActiveSet(active_set::FailReason),
+    /// Clarabel's status, when it was not `Solved`.
+    Solver(&'static str),
+    /// The data of the cycle are not finite.
+    NonFinite,
+}
+
+impl std::fmt::Display for QpFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            QpFailure::Infeasible => write!(f, "infeasible"),
+            QpFailure::Uncertified => write!(f, "uncertified"),
+            QpFailure::ActiveSet(r) => write!(f, "active set: {r:?}"),
+            QpFailure::Solver(s) => write!(f, "Clarabel: {s}"),
+            QpFailure::NonFinite => write!(f, "non-finite data"),
+        }
+    }
+}
+
+/// Kinds of QP rows (used to say which ones a command does not satisfy).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RowKinds {
+    /// Velocity bounds (the box).
+    pub velocity: bool,
+    /// Acceleration limits (the box tightened around the previous command).
+    pub acceleration: bool,
+    /// Wheel-speed limits.
+    pub wheel_speed: bool,
+    /// Joint and steering limit dampers.
+    pub joint_limits: bool,
+    /// Obstacle dampers.
+    pub obstacles: bool,
+}
+
+impl RowKinds {
+    /// No kind is set.
+    pub fn none(&self) -> bool {
+        *self == RowKinds::default()
+    }
+
+    /// The names of the kinds that are set, joined by `+` (empty when none).
+    pub fn names(&self) -> String {
+        let mut v = Vec::new();
+        for (set, name) in [
+            (self.velocity, "velocity"),
+            (self.acceleration, "acceleration"),
+            (self.wheel_speed, "wheel_speed"),
+            (self.joint_limits, "joint_limits"),
+            (self.obstacles, "obstacles"),
+        ] {
+            if set {
+                v.push(name);
+            }
+        }
+        v.join("+")
+    }
 }
 
 /// The fallback chain of the QP controller (in this order).
@@ -59,6 +135,9 @@ pub enum ControlStatus {
 pub enum Fallback {
     /// The soft-task QP (task slack δ) instead of the hard one.
     SoftTask,
+    /// The soft-task QP with the velocity box (tightened by the acceleration
+    /// limit) and the wheel-speed rows only: dampers dropped.
+    BoxOnly,
     /// Damped pseudo-inverse law without inequalities, scaled into the
     /// velocity bounds.
     DampedPseudoInverse,
@@ -74,9 +153,10 @@ impl ControlStatus {
             ControlStatus::Damped { .. } => "damped",
             ControlStatus::SafeStop => "safe_stop",
             ControlStatus::Solved => "solved",
-            ControlStatus::AlmostSolved => "almost_solved",
+            ControlStatus::Feasible => "feasible_uncertified",
             ControlStatus::FellBack { fallback, .. } => match fallback {
                 Fallback::SoftTask => "fallback_soft_task",
+                Fallback::BoxOnly => "fallback_box_only",
                 Fallback::DampedPseudoInverse => "fallback_damped_pinv",
                 Fallback::SafeStop => "fallback_safe_stop",
             },
@@ -103,8 +183,13 @@ pub struct Diagnostics {
     /// reference (m/s; 0 iff admissible for a unicycle).
     pub reference_lateral_velocity: Option<f64>,
     /// QP: Clarabel's iterations, when the cycle called Clarabel (`None`
-    /// when the closed form was the solution, and for the other laws).
+    /// when it did not, and for the other laws).
     pub solver_iterations: Option<u32>,
+    /// QP: the certificate of the command against the QP it answers (the
+    /// primary QP, or the fallback QP for `fallback_soft_task` and
+    /// `fallback_box_only`); `None` for the other laws and for the
+    /// fallbacks that are not QPs.
+    pub certificate: Option<Certificate>,
 }
 
 /// The output of a control cycle.

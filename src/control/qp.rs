@@ -1,5 +1,4 @@
-//! The tracking law recast as a QP, solved each cycle by one persistent
-//! Clarabel solver (SPEC §7).
+//! The tracking law recast as a QP, solved each cycle, and certified.
 //!
 //! Decision variable `u = (η, ζ)` (ζ: steering rates, when the platform
 //! steers), with the task slack δ ∈ R^m in the soft variant:
@@ -7,69 +6,72 @@
 //! ```text
 //!  minimise   ½ uᵀ Q u + cᵀ η + ½ λ_δ ‖δ‖²          Q = diag(weights), c = ∇_η P (criteria)
 //!  subject to J̄ η + δ = b                           b = ξ̇* + W e  (hard: δ ≡ 0)
-//!             G u ≤ h                               velocity bounds, wheel speeds, joint and
-//!                                                   steering dampers, obstacle dampers
+//!             G u ≤ h                               velocity bounds (tightened by the
+//!                                                   acceleration limit), wheel speeds, joint
+//!                                                   and steering dampers, obstacle dampers
 //! ```
 //!
-//! Clarabel forms (`min ½xᵀPx + qᵀx, Ax + s = b, s ∈ K`):
+//! Both variants are strictly convex QPs `min ½uᵀHu + fᵀu, Au = b, Gu ≤ h`:
 //!
-//! * **hard**: `x = u`, `P = Q` (diagonal), `q = (c, 0)`, `A = [J̄ 0; G]`,
-//!   `b = (b, h)`, cones `[Zero(m), Nonnegative(n_in)]` (SPEC §7.4 without δ).
-//! * **soft**, condensed: δ = b − J̄η is eliminated, which turns the cost into
-//!   `½ uᵀ(Q + λ_δ J̄ᵀJ̄)u + (c − λ_δ J̄ᵀb)ᵀη + const`. Its unconstrained
-//!   minimiser is the closed form of T3 (weighted),
+//! * **hard**: `H = Q`, `f = (c, 0)`, `A = [J̄ 0]`;
+//! * **soft**, condensed: δ = b − J̄η is eliminated, `H = Q + λ_δ J̄ᵀJ̄`,
+//!   `f = (c − λ_δ J̄ᵀb, 0)`, no equality rows. Its unconstrained minimiser
+//!   is the closed form of T3 (weighted),
 //!   `u₀ = (η₀, 0)`, `η₀ = g + Q⁻¹J̄ᵀ(J̄Q⁻¹J̄ᵀ + λ_δ⁻¹I)⁻¹(b − J̄g)`, `g = −Q⁻¹c`,
-//!   and Clarabel solves for the step `x = u − u₀`: `P = Q + λ_δ J̄ᵀJ̄` (upper
-//!   triangle, dense over η), `q = 0`, `A = G`, `b = h − G u₀`, cones
-//!   `[Nonnegative(n_in)]`. This is the QP of SPEC §7.4 with δ substituted:
-//!   the same minimiser, m fewer variables and m fewer equality rows, and a
-//!   cost that is 0 when no inequality binds, so that Clarabel's relative gap
-//!   test is not diluted by the constant `½λ_δ‖b − J̄η₀‖²`-sized offset the
-//!   unshifted condensed cost would carry.
+//!   and the solvers work on the step `x = u − u₀` (`f = 0`,
+//!   `h − Gu₀`), so that the cost is 0 when no row binds and no
+//!   `½λ_δ‖b‖²`-sized constant dilutes relative tolerances.
 //!
-//! The sparsity patterns are fixed at construction: every inequality row is
-//! always present; an inactive damper row is all (structural) zeros with
-//! `h = 1`. Each cycle overwrites the values with `update_P/A/q/b` and
-//! solves; presolve is off and structural zeros are kept so that updates stay
-//! valid.
+//! # Solvers ([`SolverSettings::backend`])
 //!
-//! Unconstrained check (on by default, [`SolverSettings::unconstrained_check`]):
-//! before calling Clarabel the closed-form minimiser without inequalities
-//! (T2 for the hard task, T3 for the soft one) is evaluated; when it satisfies
-//! every inequality row it is the QP's solution (the KKT conditions hold with
-//! zero multipliers) and Clarabel is not called that cycle
-//! ([`QpController::iterations`] is then 0).
+//! * [`Backend::ActiveSet`] (default): the dual active-set method of
+//!   Goldfarb and Idnani ([`super::active_set`]), started at the
+//!   unconstrained minimiser, allocation-free. Clarabel solves the cycles
+//!   whose active-set answer fails its certificate or that the method could
+//!   not finish (iteration cap, unconfirmed infeasibility).
+//! * [`Backend::Clarabel`]: one persistent Clarabel solver per variant,
+//!   every cycle (the interior-point reference). Sparsity patterns are fixed
+//!   at construction: every row is always present, an inactive damper row
+//!   is all (structural) zeros with `h = 1`, and each cycle overwrites the
+//!   values with `update_P/A/q/b`; presolve is off and structural zeros are
+//!   kept so that updates stay valid.
 //!
-//! Working-set check (with the unconstrained check, up to
-//! [`SolverSettings::working_set_guesses`] candidates): when the closed form
-//! violates a row, the rows that were active in the previous cycle's solution
-//! (or, without any, the rows the closed form violates) are held as
-//! equalities and the equality-constrained minimiser is computed in closed
-//! form, `(G_W K G_Wᵀ)λ = G_W u₀ − h_W`, `u = u₀ − K G_Wᵀλ`, with
-//! `K = Q⁻¹ − Q⁻¹J̄ᵀ(J̄Q⁻¹J̄ᵀ + μ²I)⁻¹J̄Q⁻¹` (μ² = 0 hard, 1/λ_δ soft). If
-//! λ ≥ 0 and every row holds (to 1e−9 relative), the KKT conditions hold and,
-//! H being positive definite, u is the QP's unique minimiser: Clarabel is not
-//! called. Otherwise the working set is corrected as in a primal active-set
-//! method (drop the most negative multiplier, else add the most violated
-//! row) and the next candidate is tried; when none is accepted, Clarabel
-//! solves the QP. In a control loop the active set rarely changes from one
-//! cycle to the next, so the first candidate is usually the solution: an
-//! interior-point solver such as Clarabel cannot be warm-started, this check
-//! is the warm start. [`QpController::solved_by`] says which path produced
-//! the command.
+//! # Certificate and status
 //!
-//! Status and fallback: `Solved`; `AlmostSolved` when the returned u satisfies
-//! every row to 1e−6; otherwise the soft-task QP (when the primary one is
-//! hard), then the damped pseudo-inverse law without inequalities scaled into
-//! the velocity bounds, then u = 0 — each reported as
-//! [`ControlStatus::FellBack`] with the failed Clarabel status.
+//! Whatever produced a command, it is checked against the KKT conditions of
+//! the QP it answers, with the rows as built that cycle
+//! ([`super::Certificate`]; multipliers from the active-set method or from
+//! Clarabel's duals). The cycle's status:
+//!
+//! * `solved`: the certificate holds (every row, the task equality of the
+//!   hard variant, dual feasibility, stationarity, complementarity);
+//! * `feasible_uncertified`: every row holds but optimality could not be
+//!   certified;
+//! * otherwise a fallback, in this order, each reported as
+//!   [`ControlStatus::FellBack`] with why the QP before it failed and which
+//!   kinds of rows the command does not satisfy ([`RowKinds`]):
+//!   1. the soft-task QP with all rows (when the primary task is hard);
+//!   2. the soft-task QP with the velocity box (tightened by the
+//!      acceleration limit) and the wheel-speed rows only: the dampers are
+//!      dropped;
+//!   3. the damped pseudo-inverse law without inequalities, scaled
+//!      uniformly into the velocity box;
+//!   4. u = 0.
+//!
+//! # Memory
+//!
+//! The only memory is the previous step's command, for the acceleration
+//! limit; it advances in [`Controller::commit`] / [`Controller::step`],
+//! never in [`Controller::control`].
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use nalgebra::{Cholesky, Const, DMatrix, Vector6};
 
+use super::active_set::{DualActiveSet, Outcome};
+use super::certificate::Certificate;
 use super::tracking::{Tracking, weighted_padded_gram};
-use super::{Command, ControlStatus, Controller, Fallback};
+use super::{Command, ControlStatus, Controller, Fallback, QpFailure, RowKinds};
 use crate::collision::Obstacle;
 use crate::criteria::Criterion;
 use crate::error::{Error, Result};
@@ -77,15 +79,26 @@ use crate::model::MobileManipulator;
 use crate::task::Task;
 use crate::trajectory::Reference;
 
-mod working_set;
-use working_set::WorkingSet;
-
-/// Tolerance on an inequality row for a solution to count as feasible.
+/// Tolerance on a damper row for it to count as binding in
+/// [`QpController::binding_dampers`].
 pub const ROW_TOLERANCE: f64 = 1e-6;
 
-/// Clarabel settings exposed by tandem (validated at construction).
+/// Which solver answers the QP each cycle (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Backend {
+    /// The dual active-set method, with Clarabel for what it cannot certify.
+    #[default]
+    ActiveSet,
+    /// Clarabel only, every cycle.
+    Clarabel,
+}
+
+/// Solver settings (validated at construction). The tolerances and limits
+/// are Clarabel's.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolverSettings {
+    /// Which solver answers the QP.
+    pub backend: Backend,
     /// Absolute duality-gap tolerance.
     pub tol_gap_abs: f64,
     /// Relative duality-gap tolerance.
@@ -103,22 +116,12 @@ pub struct SolverSettings {
     /// Iterative refinement of the KKT solves (Clarabel default: on). Off
     /// roughly halves the solve time; the equivalence tests hold either way.
     pub iterative_refinement: bool,
-    /// Skip Clarabel in cycles where the closed-form minimiser without
-    /// inequalities already satisfies every inequality row (it is then the
-    /// exact QP solution; see the module docs). Default on; off forces a
-    /// Clarabel solve every cycle.
-    pub unconstrained_check: bool,
-    /// With the unconstrained check on: the number of working-set candidates
-    /// tried before calling Clarabel when the closed-form minimiser violates
-    /// a row (see the module docs). Each is accepted only when it satisfies
-    /// the QP's KKT conditions. Default 20; 0 calls Clarabel whenever the
-    /// closed form is infeasible.
-    pub working_set_guesses: u32,
 }
 
 impl Default for SolverSettings {
     fn default() -> Self {
         SolverSettings {
+            backend: Backend::ActiveSet,
             tol_gap_abs: 1e-8,
             tol_gap_rel: 1e-8,
             tol_feas: 1e-8,
@@ -126,8 +129,6 @@ impl Default for SolverSettings {
             time_limit: f64::INFINITY,
             equilibrate: false,
             iterative_refinement: false,
-            unconstrained_check: true,
-            working_set_guesses: 20,
         }
     }
 }
@@ -426,23 +427,26 @@ fn status_name(s: SolverStatus) -> &'static str {
     }
 }
 
-/// What produced the last cycle's command (see the module docs).
+/// Which solver produced the last cycle's command (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SolvedBy {
-    /// The closed-form minimiser without inequalities satisfied every row.
+    /// The unconstrained minimiser (with the task equality for the hard
+    /// variant) satisfied every row: no inequality is active.
     ClosedForm,
-    /// A working-set candidate satisfied the KKT conditions; `rows` rows
-    /// held with equality.
-    WorkingSet {
-        /// Size of the working set.
-        rows: usize,
+    /// The dual active-set method.
+    ActiveSet {
+        /// Inequality rows active at the solution.
+        active: usize,
+        /// Additions and removals of rows.
+        iterations: usize,
     },
-    /// Clarabel was called (and, when the status is a fallback, the chain
-    /// of fallbacks after it).
+    /// Clarabel.
     Clarabel,
+    /// No QP: the damped pseudo-inverse or the safe stop.
+    Fallback,
 }
 
-/// The QP controller of SPEC §7 as a [`Controller`].
+/// The QP controller (module docs) as a [`Controller`].
 #[derive(Debug)]
 pub struct QpController {
     tr: Tracking,
@@ -452,12 +456,40 @@ pub struct QpController {
     /// G (n_in × ΔM, row-major) and h of the last cycle.
     g: Vec<f64>,
     h: Vec<f64>,
+    /// Per box row, the parts of its bound in the row's own direction
+    /// (`±u_i ≤ bound`): velocity, acceleration (tightened), damper; `inf`
+    /// when absent.
+    box_parts: Vec<[f64; 3]>,
+    /// h of the box-only fallback (the damper part dropped) and which rows
+    /// it keeps.
+    h_box: Vec<f64>,
+    box_rows: Vec<bool>,
+    /// Rows handed to Clarabel when a selection leaves rows out (those are
+    /// zero with h = 1).
+    g_sel: Vec<f64>,
+    h_sel: Vec<f64>,
     /// `[J̄ 0; G]`, row-major (m + n_in) × ΔM: the values of both forms' A.
     a_dense: Vec<f64>,
     /// Closed-form minimiser without inequalities (see the module docs).
     u0: Vec<f64>,
-    /// Clarabel was called in the last cycle.
+    /// The QP of the current attempt, dense: H (ΔM × ΔM), f (unshifted),
+    /// A = [J̄ 0] (m × ΔM, hard only), the shifted h of the soft form, and
+    /// the zero linear term of the shifted form.
+    hess: Vec<f64>,
+    f: Vec<f64>,
+    a_eq: Vec<f64>,
+    h_shift: Vec<f64>,
+    f_zero: Vec<f64>,
+    /// Multipliers of the last attempt: equality rows (m), inequality rows.
+    nu: Vec<f64>,
+    lambda: Vec<f64>,
+    scratch: Vec<f64>,
+    active_set: DualActiveSet,
+    /// Certificate of the last command against the QP it answers.
+    certificate: Certificate,
+    /// Clarabel was called in the last cycle, and how many times.
     clarabel_called: bool,
+    clarabel_solves: u32,
     solved_by: SolvedBy,
     primary: Problem,
     soft: Option<Problem>,
@@ -468,11 +500,14 @@ pub struct QpController {
     damper_tight: Vec<bool>,
     /// Pair indices, sorted by distance each cycle when rows are capped.
     pair_order: Vec<usize>,
-    /// Index of the first obstacle row (they come last).
-    first_obstacle_row: usize,
     /// Cholesky factor of the Gram matrix of the last closed form.
     gram: Option<Cholesky<f64, Const<6>>>,
-    working_set: WorkingSet,
+    /// A feasible but uncertified active-set answer, kept while Clarabel
+    /// tries, with its certificate.
+    u_alt: Vec<f64>,
+    cert_alt: Certificate,
+    /// Variant (soft) and rows of the last attempt.
+    last_attempt: (bool, Selection),
     iterations: u32,
     max_violation: f64,
     active_dampers: usize,
@@ -539,7 +574,6 @@ impl QpController {
             }
         }
         let n_pairs = world.as_ref().map_or(0, |w| w.reports().len());
-        let first_obstacle_row = rows.len();
         if let Some(o) = &settings.obstacles {
             let n = o.max_rows.map_or(n_pairs, |k| k.min(n_pairs));
             rows.extend((0..n).map(|slot| Row::Obstacle { slot }));
@@ -643,10 +677,26 @@ impl QpController {
             cmd: Command::zeros(robot, 0),
             g: vec![0.0; n_in * n_u],
             h: vec![0.0; n_in],
+            box_parts: vec![[f64::INFINITY; 3]; n_in],
+            h_box: vec![0.0; n_in],
+            box_rows: vec![false; n_in],
+            g_sel: vec![0.0; n_in * n_u],
+            h_sel: vec![0.0; n_in],
             a_dense: vec![0.0; (m + n_in) * n_u],
             u0: vec![0.0; n_u],
+            hess: vec![0.0; n_u * n_u],
+            f: vec![0.0; n_u],
+            a_eq: vec![0.0; m * n_u],
+            h_shift: vec![0.0; n_in],
+            f_zero: vec![0.0; n_u],
+            nu: vec![0.0; m],
+            lambda: vec![0.0; n_in],
+            scratch: vec![0.0; n_u],
+            active_set: DualActiveSet::new(n_u, m, n_in),
+            certificate: Certificate::default(),
             clarabel_called: false,
-            solved_by: SolvedBy::Clarabel,
+            clarabel_solves: 0,
+            solved_by: SolvedBy::Fallback,
             rows,
             primary,
             soft,
@@ -654,9 +704,10 @@ impl QpController {
             wheel_rates: vec![0.0; n_wheels],
             wheel_unit: vec![0.0; dm],
             pair_order: (0..n_pairs).collect(),
-            first_obstacle_row,
             gram: None,
-            working_set: WorkingSet::new(n_u, n_in, first_obstacle_row + n_pairs),
+            u_alt: vec![0.0; n_u],
+            cert_alt: Certificate::default(),
+            last_attempt: (settings.soft_task, Selection::All),
             damper_tight: vec![false; n_in],
             iterations: 0,
             max_violation: 0.0,
@@ -769,9 +820,28 @@ impl QpController {
         self.clarabel_called
     }
 
-    /// What produced the last cycle's command.
+    /// Number of Clarabel solves in the last cycle (the primary QP and any
+    /// fallback QP).
+    pub fn clarabel_solves(&self) -> u32 {
+        self.clarabel_solves
+    }
+
+    /// Which solver produced the last cycle's command.
     pub fn solved_by(&self) -> SolvedBy {
         self.solved_by
+    }
+
+    /// The certificate of the last command against the QP it answers (see
+    /// [`super::Diagnostics::certificate`]).
+    pub fn certificate(&self) -> Certificate {
+        self.certificate
+    }
+
+    /// Evaluates the certificate of the last command again, against the
+    /// last QP attempted (its cost is the certificate's share of a cycle).
+    pub fn recertify(&mut self) -> Certificate {
+        let (soft, sel) = self.last_attempt;
+        self.certify(soft, sel)
     }
 
     fn fill_inequalities(&mut self) {
@@ -797,16 +867,23 @@ impl QpController {
             let g = &mut self.g[r * n_u..(r + 1) * n_u];
             match *row {
                 Row::Box { i, upper, damper } => {
-                    let (mut lo, mut hi) = (self.settings.velocity.lower[i], self.settings.velocity.upper[i]);
+                    let (lo, hi) = (self.settings.velocity.lower[i], self.settings.velocity.upper[i]);
+                    let velocity = if upper { hi } else { -lo };
+                    let mut acceleration = f64::INFINITY;
                     if let Some(a) = &self.settings.acceleration {
                         let step = a.max[i] * a.period;
                         let (plo, phi) = (self.u_prev[i] - step, self.u_prev[i] + step);
+                        // The previous command is inside the box unless a
+                        // caller committed one outside it; the limit is then
+                        // left out rather than made contradictory.
                         if plo <= hi && phi >= lo {
-                            lo = lo.max(plo);
-                            hi = hi.min(phi);
+                            acceleration = if upper { phi } else { -plo };
                         }
                     }
-                    let mut bound = if upper { hi } else { -lo };
+                    let mut bound = velocity.min(acceleration);
+                    self.box_parts[r] = [velocity, acceleration, f64::INFINITY];
+                    self.h_box[r] = bound;
+                    self.box_rows[r] = true;
                     self.damper_tight[r] = false;
                     if let (Some((k, steering)), Some(j)) = (damper, self.settings.joint_limits.as_ref()) {
                         let (qlo, qhi) = if steering {
@@ -819,6 +896,7 @@ impl QpController {
                         let dist = if upper { qhi - q[k] } else { q[k] - qlo };
                         if dist < j.influence {
                             let hd = j.gain * (dist - j.stopping) / (j.influence - j.stopping);
+                            self.box_parts[r][2] = hd;
                             self.active_dampers += 1;
                             if hd < bound {
                                 bound = hd;
@@ -848,6 +926,8 @@ impl QpController {
                         };
                     }
                     self.h[r] = self.settings.wheel_speed.map_or(1.0, |l| l.max);
+                    self.h_box[r] = self.h[r];
+                    self.box_rows[r] = true;
                 }
                 Row::Obstacle { slot } => {
                     let o = self.settings.obstacles.expect("obstacle rows exist only with dampers");
@@ -857,6 +937,8 @@ impl QpController {
                         slot
                     };
                     let rep = &self.tr.world.as_ref().expect("obstacle rows need a world").reports()[pair];
+                    self.box_rows[r] = false;
+                    self.h_box[r] = f64::INFINITY;
                     self.damper_tight[r] = rep.distance < o.influence;
                     if rep.distance < o.influence {
                         for (gc, rc) in g.iter_mut().zip(&rep.row).take(n_eta) {
@@ -902,47 +984,199 @@ impl QpController {
         self.u0.iter().all(|v| v.is_finite())
     }
 
-    /// The closed-form minimiser without inequalities of the hard (T2) or
-    /// soft (T3) task into `self.u0`; false when it does not exist (hard task
-    /// with a rank-deficient J̄: the Gram matrix is singular or the task
-    /// equation is not met to 1e−9 relative).
-    fn unconstrained(&mut self, soft: bool) -> bool {
-        if soft {
-            return self.closed_form(1.0 / self.settings.slack_weight);
-        }
-        if !self.closed_form(0.0) {
-            return false;
-        }
+    /// Fills the dense QP of a variant: H, the unshifted f and, for the
+    /// hard task, A = [J̄ 0] (module docs).
+    fn build_dense(&mut self, soft: bool) {
+        let n_u = self.u_prev.len();
         let n_eta = self.tr.grad.len();
-        let scale = 1.0 + self.tr.b.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
-        (0..self.tr.task.dim()).all(|i| {
-            let r: f64 = (0..n_eta).map(|c| self.tr.jt[(i, c)] * self.u0[c]).sum::<f64>() - self.tr.b[i];
-            r.abs() <= 1e-9 * scale
+        let m = self.tr.task.dim();
+        let jt = &self.tr.jt;
+        self.hess.iter_mut().for_each(|v| *v = 0.0);
+        for (c, w) in self.settings.weights.iter().enumerate() {
+            self.hess[c * n_u + c] = *w;
+        }
+        self.f.iter_mut().for_each(|v| *v = 0.0);
+        self.f[..n_eta].copy_from_slice(&self.tr.grad);
+        if soft {
+            let lambda = self.settings.slack_weight;
+            for c in 0..n_eta {
+                for d in 0..n_eta {
+                    self.hess[c * n_u + d] += lambda * (0..m).map(|i| jt[(i, c)] * jt[(i, d)]).sum::<f64>();
+                }
+                self.f[c] -= lambda * (0..m).map(|i| jt[(i, c)] * self.tr.b[i]).sum::<f64>();
+            }
+        } else {
+            self.a_eq.iter_mut().for_each(|v| *v = 0.0);
+            for i in 0..m {
+                for c in 0..n_eta {
+                    self.a_eq[i * n_u + c] = jt[(i, c)];
+                }
+            }
+        }
+    }
+
+    /// The certificate of `self.cmd.u` with the multipliers in `self.nu`
+    /// and `self.lambda`, for the variant and rows of an attempt.
+    fn certify(&mut self, soft: bool, sel: Selection) -> Certificate {
+        let m = if soft { 0 } else { self.tr.task.dim() };
+        let (h, include) = match sel {
+            Selection::All => (&self.h[..], None),
+            Selection::BoxOnly => (&self.h_box[..], Some(&self.box_rows[..])),
+        };
+        Certificate::evaluate(
+            &self.hess,
+            &self.f,
+            &self.a_eq[..m * self.u_prev.len()],
+            &self.tr.b[..m],
+            &self.g,
+            h,
+            include,
+            &self.cmd.u,
+            &self.nu[..m],
+            &self.lambda,
+            &mut self.scratch,
+        )
+    }
+
+    /// One QP: the variant (`soft`) over the selected rows, by the backend
+    /// of the settings (module docs). On success the command is in
+    /// `self.cmd.u` and its certificate in `self.certificate`.
+    fn attempt(&mut self, soft: bool, sel: Selection) -> Attempt {
+        self.last_attempt = (soft, sel);
+        self.build_dense(soft);
+        if soft && !self.closed_form(1.0 / self.settings.slack_weight) {
+            return Attempt::Failed(QpFailure::NonFinite);
+        }
+        let n_u = self.u_prev.len();
+        let mut failure = QpFailure::Uncertified;
+        let mut feasible_fast = false;
+        if self.settings.solver.backend == Backend::ActiveSet {
+            let (h, include) = match sel {
+                Selection::All => (&self.h[..], None),
+                Selection::BoxOnly => (&self.h_box[..], Some(&self.box_rows[..])),
+            };
+            let outcome = if soft {
+                for (r, hs) in self.h_shift.iter_mut().enumerate() {
+                    let gr = &self.g[r * n_u..(r + 1) * n_u];
+                    *hs = h[r] - gr.iter().zip(&self.u0).map(|(a, b)| a * b).sum::<f64>();
+                }
+                self.active_set
+                    .solve(&self.hess, &self.f_zero, &[], &[], &self.g, &self.h_shift, include)
+            } else {
+                let m = self.tr.task.dim();
+                self.active_set
+                    .solve(&self.hess, &self.f, &self.a_eq, &self.tr.b[..m], &self.g, h, include)
+            };
+            match outcome {
+                Outcome::Optimal => {
+                    let x = self.active_set.x();
+                    for ((u, x), u0) in self.cmd.u.iter_mut().zip(x).zip(&self.u0) {
+                        *u = if soft { u0 + x } else { *x };
+                    }
+                    self.lambda.copy_from_slice(self.active_set.lambda());
+                    if !soft {
+                        self.nu.copy_from_slice(self.active_set.nu());
+                    }
+                    self.certificate = self.certify(soft, sel);
+                    if self.certificate.certified() {
+                        let active = self.active_set.active_inequalities();
+                        self.solved_by = if active == 0 {
+                            SolvedBy::ClosedForm
+                        } else {
+                            SolvedBy::ActiveSet {
+                                active,
+                                iterations: self.active_set.iterations(),
+                            }
+                        };
+                        return Attempt::Certified;
+                    }
+                    if self.certificate.feasible() {
+                        feasible_fast = true;
+                        self.u_alt.copy_from_slice(&self.cmd.u);
+                        self.cert_alt = self.certificate;
+                    }
+                }
+                Outcome::Infeasible => return Attempt::Failed(QpFailure::Infeasible),
+                Outcome::Failed(r) => failure = QpFailure::ActiveSet(r),
+            }
+        }
+        let status = self.solve_clarabel(soft, sel);
+        let answered = self.cmd.u.iter().all(|v| v.is_finite())
+            && !matches!(
+                status,
+                SolverStatus::PrimalInfeasible | SolverStatus::DualInfeasible | SolverStatus::Unsolved
+            );
+        if answered {
+            let problem = if soft && !self.primary.soft {
+                self.soft.as_ref().expect("a hard primary problem has a soft fallback")
+            } else {
+                &self.primary
+            };
+            let z = &problem.solver.solution.z;
+            let m = if problem.soft { 0 } else { self.tr.task.dim() };
+            self.nu[..m].copy_from_slice(&z[..m]);
+            self.lambda.copy_from_slice(&z[m..]);
+            if sel == Selection::BoxOnly {
+                for (l, keep) in self.lambda.iter_mut().zip(&self.box_rows) {
+                    if !keep {
+                        *l = 0.0;
+                    }
+                }
+            }
+            self.certificate = self.certify(soft, sel);
+            if self.certificate.certified() {
+                self.solved_by = SolvedBy::Clarabel;
+                return Attempt::Certified;
+            }
+            if self.certificate.feasible() && !feasible_fast {
+                self.solved_by = SolvedBy::Clarabel;
+                return Attempt::Feasible;
+            }
+        }
+        if feasible_fast {
+            self.cmd.u.copy_from_slice(&self.u_alt);
+            self.certificate = self.cert_alt;
+            self.solved_by = SolvedBy::ActiveSet {
+                active: self.active_set.active_inequalities(),
+                iterations: self.active_set.iterations(),
+            };
+            return Attempt::Feasible;
+        }
+        Attempt::Failed(match status {
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => QpFailure::Infeasible,
+            SolverStatus::Solved | SolverStatus::AlmostSolved if answered => failure,
+            other => QpFailure::Solver(status_name(other)),
         })
     }
 
-    /// `max_r (G_r u − h_r)` (−∞ without rows).
-    fn row_violation(&self, u: &[f64]) -> f64 {
-        let n_u = u.len();
-        (0..self.rows.len())
-            .map(|r| working_set::violation(&self.g[r * n_u..(r + 1) * n_u], self.h[r], u))
-            .fold(f64::NEG_INFINITY, f64::max)
-    }
-
-    /// Writes P, A, q, b of a problem from J̄, G, h, c (and u₀ for the soft
-    /// form, which `self.u0` must hold) and solves it.
-    fn solve(&mut self, soft: bool) -> SolverStatus {
+    /// Writes P, A, q, b of a Clarabel problem from J̄, the selected rows
+    /// of G and h, c (and u₀ for the soft form, which `self.u0` must hold),
+    /// solves it and writes `u = offset + x` into the command.
+    fn solve_clarabel(&mut self, soft: bool, sel: Selection) -> SolverStatus {
         let m = self.tr.task.dim();
         let n_u = self.u_prev.len();
         let n_eta = self.tr.grad.len();
         let n_in = self.rows.len();
         self.clarabel_called = true;
+        self.clarabel_solves += 1;
+        if sel == Selection::BoxOnly {
+            for r in 0..n_in {
+                let keep = self.box_rows[r] && self.h_box[r].is_finite();
+                for c in 0..n_u {
+                    self.g_sel[r * n_u + c] = if keep { self.g[r * n_u + c] } else { 0.0 };
+                }
+                self.h_sel[r] = if keep { self.h_box[r] } else { 1.0 };
+            }
+        } else {
+            self.g_sel.copy_from_slice(&self.g);
+            self.h_sel.copy_from_slice(&self.h);
+        }
         for i in 0..m {
             for c in 0..n_eta {
                 self.a_dense[i * n_u + c] = self.tr.jt[(i, c)];
             }
         }
-        self.a_dense[m * n_u..(m + n_in) * n_u].copy_from_slice(&self.g);
+        self.a_dense[m * n_u..(m + n_in) * n_u].copy_from_slice(&self.g_sel);
         let problem = if soft && !self.primary.soft {
             self.soft.as_mut().expect("a hard primary problem has a soft fallback")
         } else {
@@ -963,20 +1197,30 @@ impl QpController {
             }
             problem.offset.copy_from_slice(&self.u0);
             for (r, b) in problem.b.iter_mut().enumerate() {
-                let g = &self.g[r * n_u..(r + 1) * n_u];
-                *b = self.h[r] - g.iter().zip(&problem.offset).map(|(a, u)| a * u).sum::<f64>();
+                let g = &self.g_sel[r * n_u..(r + 1) * n_u];
+                *b = self.h_sel[r] - g.iter().zip(&problem.offset).map(|(a, u)| a * u).sum::<f64>();
             }
         } else {
+            problem.offset.iter_mut().for_each(|v| *v = 0.0);
             problem.q.iter_mut().for_each(|v| *v = 0.0);
             problem.q[..n_eta].copy_from_slice(&self.tr.grad);
             problem.b[..m].copy_from_slice(&self.tr.b);
-            problem.b[m..].copy_from_slice(&self.h);
+            problem.b[m..].copy_from_slice(&self.h_sel);
         }
-        let ok = (!problem.soft || problem.solver.update_P(&problem.p_val).is_ok())
+        let finite = problem
+            .p_val
+            .iter()
+            .chain(&problem.nzval)
+            .chain(&problem.q)
+            .chain(&problem.b)
+            .all(|v| v.is_finite());
+        let ok = finite
+            && (!problem.soft || problem.solver.update_P(&problem.p_val).is_ok())
             && problem.solver.update_A(&problem.nzval).is_ok()
             && problem.solver.update_q(&problem.q).is_ok()
             && problem.solver.update_b(&problem.b).is_ok();
         if !ok {
+            self.cmd.u.iter_mut().for_each(|v| *v = f64::NAN);
             return SolverStatus::Unsolved;
         }
         problem.solver.solve();
@@ -987,6 +1231,42 @@ impl QpController {
         }
         self.iterations = problem.solver.solution.iterations;
         status
+    }
+
+    /// The kinds of rows (with the parts of each box bound, and the
+    /// acceleration limit) that the command does not satisfy, to
+    /// [`Certificate::PRIMAL_TOLERANCE`] on normalised rows.
+    fn unmet(&self) -> RowKinds {
+        let n_u = self.u_prev.len();
+        let tol = Certificate::PRIMAL_TOLERANCE;
+        let u = &self.cmd.u;
+        let mut k = RowKinds::default();
+        // Written so that NaN counts as broken.
+        let holds = |lhs: f64, rhs: f64| lhs <= rhs;
+        for (r, row) in self.rows.iter().enumerate() {
+            let gr = &self.g[r * n_u..(r + 1) * n_u];
+            let norm = gr.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let v: f64 = gr.iter().zip(u).map(|(a, b)| a * b).sum();
+            match *row {
+                Row::Box { i, upper, .. } => {
+                    let s = if upper { u[i] } else { -u[i] };
+                    let [vel, acc, damp] = self.box_parts[r];
+                    k.velocity |= !holds(s, vel + tol);
+                    k.acceleration |= !holds(s, acc + tol);
+                    k.joint_limits |= !holds(s, damp + tol);
+                }
+                Row::Wheel { .. } => k.wheel_speed |= !holds(v - self.h[r], tol * norm),
+                Row::Obstacle { .. } => {
+                    let bad = if norm == 0.0 {
+                        self.h[r] < 0.0
+                    } else {
+                        !holds(v - self.h[r], tol * norm)
+                    };
+                    k.obstacles |= bad;
+                }
+            }
+        }
+        k
     }
 
     /// `max_r (G_r u − h_r)` for the current command, and the binding count.
@@ -1005,15 +1285,6 @@ impl QpController {
             }
         }
         if self.rows.is_empty() { 0.0 } else { worst }
-    }
-
-    fn accept(&mut self, status: SolverStatus) -> bool {
-        let finite = self.cmd.u.iter().all(|v| v.is_finite());
-        match status {
-            SolverStatus::Solved => finite,
-            SolverStatus::AlmostSolved => finite && self.check_rows() <= ROW_TOLERANCE,
-            _ => false,
-        }
     }
 
     /// Damped pseudo-inverse without inequalities,
@@ -1041,144 +1312,68 @@ impl QpController {
         let p = self.tr.evaluate(q, t)?;
         self.fill_inequalities();
         self.clarabel_called = false;
+        self.clarabel_solves = 0;
         self.iterations = 0;
-
         let soft = self.settings.soft_task;
-        let have_u0 = self.unconstrained(soft);
-        let check = have_u0 && self.settings.solver.unconstrained_check;
-        let status = if check && self.row_violation(&self.u0) <= 0.0 {
-            self.cmd.u.copy_from_slice(&self.u0);
-            self.working_set.previous.iter_mut().for_each(|v| *v = false);
-            self.solved_by = SolvedBy::ClosedForm;
-            ControlStatus::Solved
-        } else if check && self.working_set_candidate() {
-            self.cmd.u.copy_from_slice(&self.working_set.u);
-            self.solved_by = SolvedBy::WorkingSet {
-                rows: self.working_set.len(),
-            };
-            ControlStatus::Solved
-        } else {
-            self.solved_by = SolvedBy::Clarabel;
-            // The soft closed form exists unless the data are not finite.
-            let first = if have_u0 || !soft {
-                self.solve(soft)
-            } else {
-                SolverStatus::NumericalError
-            };
-            let status = self.first_status(first);
-            self.remember_clarabel_active_set(matches!(status, ControlStatus::Solved | ControlStatus::AlmostSolved));
-            status
+        let mut certified = true;
+        let status = match self.attempt(soft, Selection::All) {
+            Attempt::Certified => ControlStatus::Solved,
+            Attempt::Feasible => ControlStatus::Feasible,
+            Attempt::Failed(reason) => {
+                let fallback = if !soft && self.attempt(true, Selection::All).answered() {
+                    Fallback::SoftTask
+                } else if self.attempt(true, Selection::BoxOnly).answered() {
+                    Fallback::BoxOnly
+                } else {
+                    certified = false;
+                    self.solved_by = SolvedBy::Fallback;
+                    self.damped_fallback();
+                    if self.cmd.u.iter().all(|v| v.is_finite()) {
+                        Fallback::DampedPseudoInverse
+                    } else {
+                        self.cmd.u.iter_mut().for_each(|v| *v = 0.0);
+                        Fallback::SafeStop
+                    }
+                };
+                ControlStatus::FellBack {
+                    fallback,
+                    reason,
+                    unmet: self.unmet(),
+                }
+            }
         };
         self.max_violation = self.check_rows();
         self.cmd.status = status;
         self.cmd.diagnostics = self.tr.diagnostics(p);
         self.cmd.diagnostics.solver_iterations = self.clarabel_called.then_some(self.iterations);
+        self.cmd.diagnostics.certificate = certified.then_some(self.certificate);
         Ok(())
     }
+}
 
-    /// Row identity that survives the per-cycle reordering of capped obstacle
-    /// rows: the row index for box and wheel rows, and
-    /// `first_obstacle_row + pair` for obstacle rows.
-    fn row_identity(first_obstacle_row: usize, pair_order: &[usize], capped: bool, r: usize) -> usize {
-        if r < first_obstacle_row {
-            r
-        } else if capped {
-            first_obstacle_row + pair_order[r - first_obstacle_row]
-        } else {
-            r
-        }
-    }
+/// Which rows an attempt keeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Selection {
+    /// Every row.
+    All,
+    /// Box (velocity and acceleration parts) and wheel-speed rows.
+    BoxOnly,
+}
 
-    /// The working-set check (module docs): true when a candidate solves the
-    /// QP; it is then in `self.working_set.u` and its active rows are kept
-    /// for the next cycle. Needs `self.u0` and `self.gram` from the closed
-    /// form of this cycle.
-    fn working_set_candidate(&mut self) -> bool {
-        let attempts = self.settings.solver.working_set_guesses;
-        let Some(chol) = self.gram.as_ref() else {
-            return false;
-        };
-        if attempts == 0 || self.rows.is_empty() {
-            return false;
-        }
-        let jt = &self.tr.jt;
-        self.working_set.set_metric(
-            chol,
-            self.tr.task.dim(),
-            self.tr.grad.len(),
-            |i, c| jt[(i, c)],
-            &self.settings.weights,
-        );
-        let (first, order) = (self.first_obstacle_row, &self.pair_order);
-        let capped = self.settings.obstacles.is_some_and(|o| o.max_rows.is_some());
-        let id = |r: usize| Self::row_identity(first, order, capped, r);
-        self.working_set.start(&self.g, &self.h, &self.u0, id);
-        if self.working_set.solve(&self.g, &self.h, &self.u0, attempts) {
-            self.working_set.remember(id);
-            true
-        } else {
-            false
-        }
-    }
+/// The result of one QP attempt.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Attempt {
+    /// Certified minimiser.
+    Certified,
+    /// Every row holds; optimality not certified.
+    Feasible,
+    /// No command that satisfies the rows.
+    Failed(QpFailure),
+}
 
-    /// After a Clarabel cycle: the rows of an accepted primary solution whose
-    /// dual exceeds their slack (`z_r > s_r`) start the next cycle's working
-    /// set; any other outcome clears it.
-    fn remember_clarabel_active_set(&mut self, accepted: bool) {
-        let previous = &mut self.working_set.previous;
-        previous.iter_mut().for_each(|v| *v = false);
-        if !accepted || !self.clarabel_called {
-            return;
-        }
-        let p = &self.primary;
-        let skip = if p.soft { 0 } else { self.tr.task.dim() };
-        let (z, s) = (&p.solver.solution.z[skip..], &p.solver.solution.s[skip..]);
-        let capped = self.settings.obstacles.is_some_and(|o| o.max_rows.is_some());
-        for r in 0..self.rows.len() {
-            if z[r] > s[r] {
-                previous[Self::row_identity(self.first_obstacle_row, &self.pair_order, capped, r)] = true;
-            }
-        }
-    }
-
-    /// The cycle's status after the primary solve returned `first`, running
-    /// the fallbacks when it is not accepted.
-    fn first_status(&mut self, first: SolverStatus) -> ControlStatus {
-        if self.accept(first) {
-            if first == SolverStatus::Solved {
-                ControlStatus::Solved
-            } else {
-                ControlStatus::AlmostSolved
-            }
-        } else {
-            let reason = status_name(first);
-            let soft_ok = if self.soft.is_some() && self.unconstrained(true) {
-                let s = self.solve(true);
-                self.accept(s)
-            } else {
-                false
-            };
-            if soft_ok {
-                ControlStatus::FellBack {
-                    fallback: Fallback::SoftTask,
-                    reason,
-                }
-            } else {
-                self.damped_fallback();
-                if self.cmd.u.iter().all(|v| v.is_finite()) {
-                    ControlStatus::FellBack {
-                        fallback: Fallback::DampedPseudoInverse,
-                        reason,
-                    }
-                } else {
-                    self.cmd.u.iter_mut().for_each(|v| *v = 0.0);
-                    ControlStatus::FellBack {
-                        fallback: Fallback::SafeStop,
-                        reason,
-                    }
-                }
-            }
-        }
+impl Attempt {
+    fn answered(self) -> bool {
+        matches!(self, Attempt::Certified | Attempt::Feasible)
     }
 }
 

@@ -128,6 +128,7 @@ impl Tracking {
             criterion,
             reference_lateral_velocity: None,
             solver_iterations: None,
+            certificate: None,
         }
     }
 

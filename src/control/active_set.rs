@@ -1,0 +1,623 @@
+//! A dense dual active-set solver for strictly convex QPs (the method of
+//! Goldfarb and Idnani), allocation-free after construction.
+//!
+//! ```text
+//!  minimise   ½ xᵀ H x + fᵀ x          H symmetric positive definite (n × n)
+//!  subject to A x = b                   m_e equality rows
+//!             G x ≤ h                   m_i inequality rows
+//! ```
+//!
+//! The method starts at the unconstrained minimiser `x = −H⁻¹f`, which is
+//! dual feasible (no multiplier yet), adds the equality rows, then repeatedly
+//! adds the most violated inequality row (violations measured on rows
+//! normalised to ‖G_r‖ = 1, i.e. as distances in x-space). Each addition
+//! moves x along the primal direction `z = J₂J₂ᵀn` and the multipliers along
+//! the dual direction `r = R⁻¹J₁ᵀn`, where `L⁻¹N = Q̃[R; 0]` is the QR
+//! factorisation of the active normals N in the metric of `H = LLᵀ` and
+//! `J = L⁻ᵀQ̃`. When a multiplier would become negative first, its row
+//! leaves the active set (a partial step) and the same row is tried again.
+//! Additions and removals update J and R with Givens rotations in O(n²).
+//!
+//! Properties (Goldfarb & Idnani 1983; Nocedal & Wright, *Numerical
+//! Optimization*, §16.5):
+//!
+//! * the dual objective increases strictly from one active set to the next,
+//!   so no active set repeats and the method terminates;
+//! * linearly dependent rows are handled by the removal step;
+//! * infeasibility is detected: when the violated row's normal lies in the
+//!   span of the active normals and no active multiplier can decrease, the
+//!   multipliers `y = (−r, 1)` are a Farkas certificate (`Σ y_j n_j = 0`,
+//!   `Σ y_j d_j > 0` with y ≥ 0 on the inequality rows). The certificate is
+//!   checked on the data before [`Outcome::Infeasible`] is returned.
+//!
+//! In floating point a cap on the iterations guards against cycling on
+//! degenerate problems; reaching it returns [`Outcome::Failed`]. Whatever
+//! the outcome, the caller checks the returned point against the KKT
+//! conditions (see [`super::Certificate`]); this solver only proposes.
+
+/// The result of [`DualActiveSet::solve`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// Every included row holds (to [`DualActiveSet::ROW_TOLERANCE`],
+    /// normalised) and every inequality multiplier is ≥ 0: x is the
+    /// minimiser.
+    Optimal,
+    /// The rows cannot all hold: a Farkas certificate was found and checked.
+    Infeasible,
+    /// No answer: H is not positive definite, the data are not finite, the
+    /// iteration cap was reached, or an infeasibility could not be
+    /// confirmed.
+    Failed(FailReason),
+}
+
+/// Why [`DualActiveSet::solve`] gave no answer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FailReason {
+    /// H is not numerically positive definite (or not finite).
+    NotPositiveDefinite,
+    /// A value became non-finite.
+    NonFinite,
+    /// The iteration cap was reached.
+    IterationCap,
+    /// A row seemed infeasible but the Farkas certificate did not hold.
+    UnconfirmedInfeasibility,
+    /// More rows or variables than the solver was built for.
+    Capacity,
+}
+
+/// Which constraint an active-set entry is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Entry {
+    /// Equality row i, entered with sign σ (σ aᵢᵀx ≥ σ bᵢ while adding).
+    Equality(usize, f64),
+    /// Inequality row r (−g_rᵀx ≥ −h_r).
+    Inequality(usize),
+}
+
+/// Workspace of the solver, sized at construction.
+#[derive(Debug, Clone)]
+pub struct DualActiveSet {
+    n: usize,
+    cap_eq: usize,
+    cap_in: usize,
+    /// Cholesky factor of H (lower, row-major n × n).
+    l: Vec<f64>,
+    /// J = L⁻ᵀQ̃, row-major n × n.
+    j: Vec<f64>,
+    /// R (upper triangle, row-major n × n): column k for active entry k.
+    r: Vec<f64>,
+    d: Vec<f64>,
+    z: Vec<f64>,
+    dir: Vec<f64>,
+    normal: Vec<f64>,
+    x: Vec<f64>,
+    entries: Vec<Entry>,
+    mult: Vec<f64>,
+    in_active: Vec<bool>,
+    row_norm: Vec<f64>,
+    lambda: Vec<f64>,
+    nu: Vec<f64>,
+    iterations: usize,
+}
+
+impl DualActiveSet {
+    /// Normalised violation `(g_rᵀx − h_r)/‖g_r‖` above which an
+    /// inequality row is added, scaled by `1 + |h_r|/‖g_r‖`.
+    pub const ROW_TOLERANCE: f64 = 1e-10;
+
+    /// A row whose normal keeps less than this fraction of its H⁻¹-norm
+    /// outside the span of the active normals counts as dependent on them.
+    pub const DEPENDENCE_TOLERANCE: f64 = 1e-9;
+
+    /// A workspace for n variables, at most `max_equalities` equality rows
+    /// and `max_inequalities` inequality rows.
+    pub fn new(n: usize, max_equalities: usize, max_inequalities: usize) -> Self {
+        DualActiveSet {
+            n,
+            cap_eq: max_equalities,
+            cap_in: max_inequalities,
+            l: vec![0.0; n * n],
+            j: vec![0.0; n * n],
+            r: vec![0.0; n * n],
+            d: vec![0.0; n],
+            z: vec![0.0; n],
+            dir: vec![0.0; n],
+            normal: vec![0.0; n],
+            x: vec![0.0; n],
+            entries: Vec::with_capacity(n),
+            mult: Vec::with_capacity(n + 1),
+            in_active: vec![false; max_inequalities],
+            row_norm: vec![0.0; max_inequalities],
+            lambda: vec![0.0; max_inequalities],
+            nu: vec![0.0; max_equalities],
+            iterations: 0,
+        }
+    }
+
+    /// Number of variables.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// The last solution (meaningful after [`Outcome::Optimal`]).
+    pub fn x(&self) -> &[f64] {
+        &self.x
+    }
+
+    /// Multipliers of the inequality rows of the last solve (length m_i;
+    /// zero for inactive rows): `Hx + f + Aᵀν + Gᵀλ = 0`, λ ≥ 0.
+    pub fn lambda(&self) -> &[f64] {
+        &self.lambda
+    }
+
+    /// Multipliers of the equality rows of the last solve (length m_e).
+    pub fn nu(&self) -> &[f64] {
+        &self.nu
+    }
+
+    /// Number of inequality rows active at the last solution.
+    pub fn active_inequalities(&self) -> usize {
+        self.entries
+            .iter()
+            .filter(|e| matches!(e, Entry::Inequality(_)))
+            .count()
+    }
+
+    /// Additions and removals of the last solve.
+    pub fn iterations(&self) -> usize {
+        self.iterations
+    }
+
+    /// Solves the QP. `hess`: H row-major n × n (symmetric; the lower
+    /// triangle is read); `f`: length n; `a`: m_e × n row-major with `b`
+    /// (length m_e); `g`: m_i × n row-major with `h` (length m_i); `include`:
+    /// which inequality rows take part (`None`: all). A row of G that is
+    /// zero is left out when `h_r ≥ 0` and makes the problem infeasible
+    /// otherwise.
+    #[allow(clippy::too_many_arguments)]
+    pub fn solve(
+        &mut self,
+        hess: &[f64],
+        f: &[f64],
+        a: &[f64],
+        b: &[f64],
+        g: &[f64],
+        h: &[f64],
+        include: Option<&[bool]>,
+    ) -> Outcome {
+        let n = self.n;
+        let (m_e, m_i) = (b.len(), h.len());
+        self.iterations = 0;
+        self.entries.clear();
+        self.mult.clear();
+        if m_e > self.cap_eq
+            || m_i > self.cap_in
+            || hess.len() != n * n
+            || f.len() != n
+            || a.len() != m_e * n
+            || g.len() != m_i * n
+            || include.is_some_and(|v| v.len() != m_i)
+        {
+            return Outcome::Failed(FailReason::Capacity);
+        }
+        self.lambda[..m_i].iter_mut().for_each(|v| *v = 0.0);
+        self.nu[..m_e].iter_mut().for_each(|v| *v = 0.0);
+        self.in_active[..m_i].iter_mut().for_each(|v| *v = false);
+        if !(hess.iter().all(|v| v.is_finite())
+            && f.iter().all(|v| v.is_finite())
+            && a.iter().all(|v| v.is_finite())
+            && b.iter().all(|v| v.is_finite()))
+        {
+            return Outcome::Failed(FailReason::NonFinite);
+        }
+        if !self.factor(hess) {
+            return Outcome::Failed(FailReason::NotPositiveDefinite);
+        }
+        // x = −H⁻¹f = −J Jᵀ f.
+        for k in 0..n {
+            self.d[k] = (0..n).map(|i| self.j[i * n + k] * f[i]).sum();
+        }
+        for i in 0..n {
+            self.x[i] = -(0..n).map(|k| self.j[i * n + k] * self.d[k]).sum::<f64>();
+        }
+        let included = |r: usize| include.is_none_or(|v| v[r]);
+        for r in 0..m_i {
+            let gr = &g[r * n..(r + 1) * n];
+            self.row_norm[r] = gr.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if included(r) && !(self.row_norm[r].is_finite() && h[r].is_finite()) {
+                if h[r] == f64::INFINITY && self.row_norm[r].is_finite() {
+                    continue;
+                }
+                return Outcome::Failed(FailReason::NonFinite);
+            }
+            if included(r) && self.row_norm[r] == 0.0 && h[r] < 0.0 {
+                return Outcome::Infeasible;
+            }
+        }
+        let cap = 4 * (n + m_i + m_e) + 20;
+        let mut next_eq = 0;
+        loop {
+            // Step 1: the next row to add.
+            let (entry, mut slack) = if next_eq < m_e {
+                let i = next_eq;
+                next_eq += 1;
+                let ai = &a[i * n..(i + 1) * n];
+                let s = dot(ai, &self.x) - b[i];
+                let sigma = if s > 0.0 { -1.0 } else { 1.0 };
+                (Entry::Equality(i, sigma), sigma * s)
+            } else {
+                let mut best: Option<(usize, f64)> = None;
+                for r in 0..m_i {
+                    let norm = self.row_norm[r];
+                    if !included(r) || self.in_active[r] || norm == 0.0 || h[r] == f64::INFINITY {
+                        continue;
+                    }
+                    let v = dot(&g[r * n..(r + 1) * n], &self.x) - h[r];
+                    let scaled = v / norm;
+                    if scaled > Self::ROW_TOLERANCE * (1.0 + h[r].abs() / norm) && best.is_none_or(|(_, s)| scaled > s)
+                    {
+                        best = Some((r, scaled));
+                    }
+                }
+                match best {
+                    None => break,
+                    Some((r, _)) => (Entry::Inequality(r), h[r] - dot(&g[r * n..(r + 1) * n], &self.x)),
+                }
+            };
+            self.load_normal(entry, a, g);
+            let mut t_total = 0.0;
+            // Step 2: move until the row is active (or proved infeasible).
+            loop {
+                self.iterations += 1;
+                if self.iterations > cap {
+                    return Outcome::Failed(FailReason::IterationCap);
+                }
+                let q = self.entries.len();
+                for k in 0..n {
+                    self.d[k] = (0..n).map(|i| self.j[i * n + k] * self.normal[i]).sum();
+                }
+                let dnorm = self.d.iter().map(|v| v * v).sum::<f64>().sqrt();
+                let d2 = self.d[q..].iter().map(|v| v * v).sum::<f64>();
+                let dependent = d2.sqrt() <= Self::DEPENDENCE_TOLERANCE * dnorm;
+                for i in 0..n {
+                    self.z[i] = if dependent {
+                        0.0
+                    } else {
+                        (q..n).map(|k| self.j[i * n + k] * self.d[k]).sum()
+                    };
+                }
+                // r = R⁻¹ d₁ (back substitution).
+                for i in (0..q).rev() {
+                    let mut v = self.d[i];
+                    for k in i + 1..q {
+                        v -= self.r[i * n + k] * self.dir[k];
+                    }
+                    self.dir[i] = v / self.r[i * n + i];
+                }
+                let mut t1 = f64::INFINITY;
+                let mut leave = None;
+                for k in 0..q {
+                    if matches!(self.entries[k], Entry::Inequality(_)) && self.dir[k] > 0.0 {
+                        let ratio = self.mult[k] / self.dir[k];
+                        if ratio < t1 {
+                            (t1, leave) = (ratio, Some(k));
+                        }
+                    }
+                }
+                let t2 = if dependent { f64::INFINITY } else { -slack / d2 };
+                if t1 == f64::INFINITY && t2 == f64::INFINITY {
+                    if let Entry::Equality(_, _) = entry
+                        && slack.abs() <= Self::ROW_TOLERANCE * (1.0 + self.normal_rhs(entry, b, h).abs())
+                    {
+                        // A dependent equality row that already holds.
+                        break;
+                    }
+                    return self.confirm_infeasible(entry, a, b, g, h);
+                }
+                let t = t1.min(t2);
+                if !t.is_finite() {
+                    return Outcome::Failed(FailReason::NonFinite);
+                }
+                if t2.is_finite() {
+                    for i in 0..n {
+                        self.x[i] += t * self.z[i];
+                    }
+                }
+                for k in 0..q {
+                    self.mult[k] -= t * self.dir[k];
+                }
+                t_total += t;
+                slack = dot(&self.normal, &self.x) - self.normal_rhs(entry, b, h);
+                if t2 <= t1 {
+                    self.add(entry, t_total);
+                    break;
+                }
+                let k = leave.expect("a finite partial step has a leaving row");
+                self.drop_entry(k);
+            }
+        }
+        if !self.x.iter().all(|v| v.is_finite()) {
+            return Outcome::Failed(FailReason::NonFinite);
+        }
+        for (k, e) in self.entries.iter().enumerate() {
+            match *e {
+                Entry::Equality(i, sigma) => self.nu[i] = -sigma * self.mult[k],
+                Entry::Inequality(r) => self.lambda[r] = self.mult[k].max(0.0),
+            }
+        }
+        Outcome::Optimal
+    }
+
+    /// H = LLᵀ and J = L⁻ᵀ. False when H is not positive definite.
+    fn factor(&mut self, hess: &[f64]) -> bool {
+        let n = self.n;
+        self.l.iter_mut().for_each(|v| *v = 0.0);
+        for c in 0..n {
+            let mut d = hess[c * n + c];
+            for k in 0..c {
+                d -= self.l[c * n + k] * self.l[c * n + k];
+            }
+            if !(d > 1e-14 * hess[c * n + c].abs() && d > 0.0 && d.is_finite()) {
+                return false;
+            }
+            let d = d.sqrt();
+            self.l[c * n + c] = d;
+            for i in c + 1..n {
+                let mut v = hess[i * n + c];
+                for k in 0..c {
+                    v -= self.l[i * n + k] * self.l[c * n + k];
+                }
+                self.l[i * n + c] = v / d;
+            }
+        }
+        // L⁻¹ by forward substitution, column by column; J = (L⁻¹)ᵀ.
+        self.j.iter_mut().for_each(|v| *v = 0.0);
+        for c in 0..n {
+            // Column c of L⁻¹: solve L y = e_c; y_i = 0 for i < c.
+            for i in c..n {
+                let mut v = if i == c { 1.0 } else { 0.0 };
+                for k in c..i {
+                    v -= self.l[i * n + k] * self.j[c * n + k];
+                }
+                // Row c of J holds column c of L⁻¹ transposed: J[c][i] = L⁻¹[i][c].
+                self.j[c * n + i] = v / self.l[i * n + i];
+            }
+        }
+        // J[c][i] = L⁻¹[i][c] means J = (L⁻¹)ᵀ. ✓
+        self.r.iter_mut().for_each(|v| *v = 0.0);
+        true
+    }
+
+    /// The normal n of an entry, as the row `nᵀx ≥ d` is written, into
+    /// `self.normal`.
+    fn load_normal(&mut self, e: Entry, a: &[f64], g: &[f64]) {
+        let n = self.n;
+        match e {
+            Entry::Equality(i, sigma) => {
+                for c in 0..n {
+                    self.normal[c] = sigma * a[i * n + c];
+                }
+            }
+            Entry::Inequality(r) => {
+                for c in 0..n {
+                    self.normal[c] = -g[r * n + c];
+                }
+            }
+        }
+    }
+
+    /// d of `nᵀx ≥ d` for an entry.
+    fn normal_rhs(&self, e: Entry, b: &[f64], h: &[f64]) -> f64 {
+        match e {
+            Entry::Equality(i, sigma) => sigma * b[i],
+            Entry::Inequality(r) => -h[r],
+        }
+    }
+
+    /// Adds the entry whose normal is in `self.normal` (d = Jᵀn in
+    /// `self.d`) with multiplier `mult`.
+    fn add(&mut self, e: Entry, mult: f64) {
+        let n = self.n;
+        let q = self.entries.len();
+        for k in (q + 1..n).rev() {
+            let (c, s, rho) = givens(self.d[k - 1], self.d[k]);
+            self.d[k - 1] = rho;
+            self.d[k] = 0.0;
+            if s != 0.0 {
+                for i in 0..n {
+                    let (x, y) = (self.j[i * n + k - 1], self.j[i * n + k]);
+                    self.j[i * n + k - 1] = c * x + s * y;
+                    self.j[i * n + k] = -s * x + c * y;
+                }
+            }
+        }
+        for i in 0..=q {
+            self.r[i * n + q] = self.d[i];
+        }
+        for i in q + 1..n {
+            self.r[i * n + q] = 0.0;
+        }
+        self.entries.push(e);
+        self.mult.push(mult);
+        if let Entry::Inequality(r) = e {
+            self.in_active[r] = true;
+        }
+    }
+
+    /// Removes active entry k, restoring R to triangular form.
+    fn drop_entry(&mut self, k: usize) {
+        let n = self.n;
+        let q = self.entries.len();
+        if let Entry::Inequality(r) = self.entries[k] {
+            self.in_active[r] = false;
+        }
+        self.entries.remove(k);
+        self.mult.remove(k);
+        for col in k..q - 1 {
+            for i in 0..=col + 1 {
+                self.r[i * n + col] = self.r[i * n + col + 1];
+            }
+        }
+        for i in 0..n {
+            self.r[i * n + q - 1] = 0.0;
+        }
+        for col in k..q - 1 {
+            let (c, s, rho) = givens(self.r[col * n + col], self.r[(col + 1) * n + col]);
+            self.r[col * n + col] = rho;
+            self.r[(col + 1) * n + col] = 0.0;
+            if s == 0.0 {
+                continue;
+            }
+            for c2 in col + 1..q - 1 {
+                let (x, y) = (self.r[col * n + c2], self.r[(col + 1) * n + c2]);
+                self.r[col * n + c2] = c * x + s * y;
+                self.r[(col + 1) * n + c2] = -s * x + c * y;
+            }
+            for i in 0..n {
+                let (x, y) = (self.j[i * n + col], self.j[i * n + col + 1]);
+                self.j[i * n + col] = c * x + s * y;
+                self.j[i * n + col + 1] = -s * x + c * y;
+            }
+        }
+    }
+
+    /// Checks the Farkas certificate `y = (−r, 1)` of an infeasible row:
+    /// `‖Σ y_j n_j‖∞` small against `Σ |y_j| ‖n_j‖∞` and `Σ y_j d_j > 0`
+    /// clearly; `dir` holds r for the active entries.
+    fn confirm_infeasible(&mut self, p: Entry, a: &[f64], b: &[f64], g: &[f64], h: &[f64]) -> Outcome {
+        let n = self.n;
+        let q = self.entries.len();
+        // Residual n_p − Σ r_k n_k, into z; scale Σ |y| ‖n‖∞.
+        self.z.copy_from_slice(&self.normal);
+        let mut scale = self.normal.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let mut gap = self.normal_rhs(p, b, h);
+        let mut gap_scale = gap.abs();
+        for k in 0..q {
+            let rk = self.dir[k];
+            self.load_normal(self.entries[k], a, g);
+            for c in 0..n {
+                self.z[c] -= rk * self.normal[c];
+            }
+            scale += rk.abs() * self.normal.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            let dk = self.normal_rhs(self.entries[k], b, h);
+            gap -= rk * dk;
+            gap_scale += (rk * dk).abs();
+        }
+        let residual = self.z.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        if residual <= 1e-9 * scale && gap > 1e-9 * (1.0 + gap_scale) {
+            Outcome::Infeasible
+        } else {
+            Outcome::Failed(FailReason::UnconfirmedInfeasibility)
+        }
+    }
+}
+
+/// `(c, s, ρ)` with `[c s; −s c]·(a, b) = (ρ, 0)`.
+fn givens(a: f64, b: f64) -> (f64, f64, f64) {
+    if b == 0.0 {
+        return (1.0, 0.0, a);
+    }
+    let rho = a.hypot(b);
+    (a / rho, b / rho, rho)
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn identity(n: usize) -> Vec<f64> {
+        let mut h = vec![0.0; n * n];
+        for i in 0..n {
+            h[i * n + i] = 1.0;
+        }
+        h
+    }
+
+    #[test]
+    fn projection_onto_a_dependent_set_of_rows() {
+        // Project (2, 2) onto u₁ ≤ 1, u₂ ≤ 1, u₁ + u₂ ≤ 1.5: (0.75, 0.75),
+        // only the third row active with λ = 1.25.
+        let mut s = DualActiveSet::new(2, 0, 3);
+        let g = [1.0, 0.0, 0.0, 1.0, 1.0, 1.0];
+        let h = [1.0, 1.0, 1.5];
+        let out = s.solve(&identity(2), &[-2.0, -2.0], &[], &[], &g, &h, None);
+        assert_eq!(out, Outcome::Optimal);
+        assert!(
+            (s.x()[0] - 0.75).abs() < 1e-14 && (s.x()[1] - 0.75).abs() < 1e-14,
+            "{:?}",
+            s.x()
+        );
+        assert!((s.lambda()[2] - 1.25).abs() < 1e-14 && s.lambda()[0] == 0.0 && s.lambda()[1] == 0.0);
+    }
+
+    #[test]
+    fn contradictory_rows_are_infeasible() {
+        // u₁ ≤ −1 and −u₁ ≤ −1 (u₁ ≥ 1).
+        let mut s = DualActiveSet::new(2, 0, 2);
+        let g = [1.0, 0.0, -1.0, 0.0];
+        let out = s.solve(&identity(2), &[-2.0, -2.0], &[], &[], &g, &[-1.0, -1.0], None);
+        assert_eq!(out, Outcome::Infeasible);
+    }
+
+    #[test]
+    fn equality_rows_and_an_inequality() {
+        // min ½‖x‖² s.t. x₁ + x₂ + x₃ = 3, x₁ ≤ 0.5: x = (0.5, 1.25, 1.25).
+        let mut s = DualActiveSet::new(3, 1, 1);
+        let out = s.solve(
+            &identity(3),
+            &[0.0; 3],
+            &[1.0, 1.0, 1.0],
+            &[3.0],
+            &[1.0, 0.0, 0.0],
+            &[0.5],
+            None,
+        );
+        assert_eq!(out, Outcome::Optimal);
+        let x = s.x();
+        assert!((x[0] - 0.5).abs() < 1e-14 && (x[1] - 1.25).abs() < 1e-14 && (x[2] - 1.25).abs() < 1e-14);
+        // Stationarity x + ν a + λ g = 0: ν = −1.25, λ = 0.75.
+        assert!((s.nu()[0] + 1.25).abs() < 1e-14 && (s.lambda()[0] - 0.75).abs() < 1e-14);
+    }
+
+    #[test]
+    fn inconsistent_equalities_are_infeasible() {
+        let mut s = DualActiveSet::new(2, 2, 0);
+        let a = [1.0, 1.0, 2.0, 2.0];
+        assert_eq!(
+            s.solve(&identity(2), &[0.0; 2], &a, &[1.0, 3.0], &[], &[], None),
+            Outcome::Infeasible
+        );
+        // Consistent but dependent: solved.
+        assert_eq!(
+            s.solve(&identity(2), &[0.0; 2], &a, &[1.0, 2.0], &[], &[], None),
+            Outcome::Optimal
+        );
+        assert!((s.x()[0] - 0.5).abs() < 1e-14 && (s.x()[1] - 0.5).abs() < 1e-14);
+    }
+
+    #[test]
+    fn excluded_rows_and_zero_rows() {
+        let mut s = DualActiveSet::new(2, 0, 3);
+        let g = [1.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+        let h = [1.0, 1.0, -5.0];
+        // Row 2 excluded: only u₁ ≤ 1 binds; the zero row with h = 1 is left out.
+        let out = s.solve(
+            &identity(2),
+            &[-2.0, -2.0],
+            &[],
+            &[],
+            &g,
+            &h,
+            Some(&[true, true, false]),
+        );
+        assert_eq!(out, Outcome::Optimal);
+        assert_eq!(s.x(), &[1.0, 2.0]);
+        // A zero row with h < 0 cannot hold.
+        let out = s.solve(&identity(2), &[0.0; 2], &[], &[], &[0.0; 6], &[1.0, -1.0, 1.0], None);
+        assert_eq!(out, Outcome::Infeasible);
+    }
+}
