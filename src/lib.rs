@@ -25,6 +25,7 @@ pub mod problem;
 pub mod report;
 pub mod robot_file;
 pub mod sim;
+pub mod stress;
 pub mod task;
 pub mod trajectory;
 

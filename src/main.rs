@@ -117,6 +117,51 @@ enum Command {
         #[arg(long, value_enum, default_value_t = StatesArg::Tracking)]
         states: StatesArg,
     },
+    /// Constraint-violation campaign: random closed loops on a robot, every
+    /// cycle checked against the rows its controller was given.
+    ///
+    /// Each run is a scenario drawn from its seed: a random start (inside or
+    /// outside the joint limits), a line to a reachable or unreachable
+    /// target, 0–4 obstacles (some overlapping the robot, some moving), the
+    /// pseudo-inverse law, the QP (hard or soft task, active-set or Clarabel
+    /// backend, joint and obstacle dampers, acceleration limits on or off)
+    /// or the decomposition, under ZOH or RK4. Every `solved` evaluation is
+    /// checked against velocity, acceleration, wheel-speed, joint-damper,
+    /// obstacle-damper and task-equality rows built independently of the
+    /// QP; fallbacks against the rows they claim to keep; every command for
+    /// finiteness; certified steps for the distance and the joint limits
+    /// after integration. Prints a table (status counts, violations by
+    /// kind, the worst cases with their seeds) and exits with status 1 when
+    /// any violation, panic or build error was found.
+    Stress {
+        /// Robot: a built-in name, a robot file, or a scenario file (its
+        /// robot is used). Not needed with --merge.
+        robot: Option<String>,
+        /// Number of runs of the whole campaign (every shard).
+        #[arg(long, default_value_t = 200)]
+        runs: usize,
+        /// Campaign seed (run i uses a seed derived from it and i).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Worker threads (0 = all cores).
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
+        /// Run only shard K of N (`K/N`, 0 ≤ K < N): the runs i with
+        /// i mod N = K. Merge the shards' JSON outputs with --merge.
+        #[arg(long)]
+        shard: Option<String>,
+        /// Folder for stress.json (the report), or for the replayed run.
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+        /// Run the case of this seed again (a seed from the worst-cases
+        /// table) and write its folder: scenario.toml (rerun it with `tandem
+        /// run`), trajectory.csv, summary.json, figures and violations.json.
+        #[arg(long)]
+        replay: Option<u64>,
+        /// Merge these stress.json files (shards) into one report.
+        #[arg(long, num_args = 1..)]
+        merge: Vec<std::path::PathBuf>,
+    },
 }
 
 fn main() -> ExitCode {
@@ -141,6 +186,25 @@ fn main() -> ExitCode {
             obstacles,
             cycles,
         }) => bench(&robot, obstacles, cycles, states),
+        Some(Command::Stress {
+            robot,
+            runs,
+            seed,
+            jobs,
+            shard,
+            out,
+            replay,
+            merge,
+        }) => stress(
+            robot.as_deref(),
+            runs,
+            seed,
+            jobs,
+            shard.as_deref(),
+            out,
+            replay,
+            &merge,
+        ),
         Some(Command::Robots) => {
             for (name, text) in tandem::BUILTIN_ROBOTS {
                 let desc = text
@@ -160,6 +224,132 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// Most runs one `tandem stress` campaign takes.
+const MAX_STRESS_RUNS: usize = 10_000_000;
+
+#[allow(clippy::too_many_arguments)]
+fn stress(
+    robot: Option<&str>,
+    runs: usize,
+    seed: u64,
+    jobs: usize,
+    shard: Option<&str>,
+    out: Option<std::path::PathBuf>,
+    replay: Option<u64>,
+    merge: &[std::path::PathBuf],
+) -> Result<(), Box<dyn std::error::Error>> {
+    use tandem::stress::{CampaignOptions, StressReport, StressRobot};
+    let write_report =
+        |report: &StressReport, out: &Option<std::path::PathBuf>| -> Result<(), Box<dyn std::error::Error>> {
+            if let Some(dir) = out {
+                std::fs::create_dir_all(dir).map_err(|e| format!("cannot write {}: {e}", dir.display()))?;
+                let path = dir.join("stress.json");
+                std::fs::write(&path, serde_json::to_string_pretty(report)? + "\n")
+                    .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+                println!("wrote {}", path.display());
+            }
+            Ok(())
+        };
+    let verdict = |report: &StressReport| -> Result<(), Box<dyn std::error::Error>> {
+        if report.clean() {
+            Ok(())
+        } else {
+            Err(format!(
+                "{} violations, {} panics, {} build errors",
+                report.violations.values().sum::<usize>(),
+                report.panics.len(),
+                report.build_errors.len()
+            )
+            .into())
+        }
+    };
+    if !merge.is_empty() {
+        let mut reports = Vec::new();
+        for p in merge {
+            let text = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
+            let r: StressReport =
+                serde_json::from_str(&text).map_err(|e| format!("{}: not a stress report: {e}", p.display()))?;
+            reports.push(r);
+        }
+        let report = StressReport::merge(reports);
+        print!("{}", report.table());
+        write_report(&report, &out)?;
+        return verdict(&report);
+    }
+    let Some(robot) = robot else {
+        return Err("give a robot (a built-in name, a robot file or a scenario file), or --merge FILES".into());
+    };
+    let robot = StressRobot::load(robot)?;
+    if let Some(seed) = replay {
+        let (case, scenario, result, rows) = tandem::stress::replay(&robot, seed)?;
+        let dir = out.unwrap_or_else(|| std::path::Path::new("out").join(format!("stress-{seed}")));
+        std::fs::create_dir_all(&dir).map_err(|e| format!("cannot write {}: {e}", dir.display()))?;
+        let write = |name: &str, text: String| -> Result<(), Box<dyn std::error::Error>> {
+            let path = dir.join(name);
+            std::fs::write(&path, text).map_err(|e| format!("cannot write {}: {e}", path.display()).into())
+        };
+        write("scenario.toml", case.scenario.clone())?;
+        let xi_names = scenario.monitor()?.xi_names();
+        let mut csv = tandem::report::csv_header(&scenario, &xi_names) + "\n";
+        for r in &rows {
+            csv.push_str(&tandem::report::csv_line(r));
+            csv.push('\n');
+        }
+        write("trajectory.csv", csv)?;
+        let summary = tandem::sim::Summary::from_rows(&scenario.name, "stress", &scenario.task, &rows, None);
+        write("summary.json", serde_json::to_string_pretty(&summary)? + "\n")?;
+        write(
+            "violations.json",
+            serde_json::to_string_pretty(&result.violations)? + "\n",
+        )?;
+        tandem::plot::write_figures(&scenario, &rows, &dir)?;
+        println!("seed {seed}: {}", case.description);
+        println!("  {} cycles, {} violations", result.cycles, result.violations.len());
+        for v in result.violations.iter().take(20) {
+            println!(
+                "  {:<24} {:>10.3e} at t = {:.2} s ({})",
+                v.kind, v.amount, v.t, v.status
+            );
+        }
+        println!(
+            "  wrote {}/{{scenario.toml, trajectory.csv, summary.json, violations.json, topview.svg, timeplots.svg}}",
+            dir.display()
+        );
+        return if result.violations.is_empty() {
+            Ok(())
+        } else {
+            Err(format!("seed {seed}: {} violations", result.violations.len()).into())
+        };
+    }
+    if runs == 0 || runs > MAX_STRESS_RUNS {
+        return Err(format!("--runs must be between 1 and {MAX_STRESS_RUNS}, got {runs}").into());
+    }
+    let shard = match shard {
+        None => (0, 1),
+        Some(text) => {
+            let parsed = text
+                .split_once('/')
+                .and_then(|(k, n)| Some((k.trim().parse::<usize>().ok()?, n.trim().parse::<usize>().ok()?)));
+            match parsed {
+                Some((k, n)) if n > 0 && k < n => (k, n),
+                _ => return Err(format!("--shard takes K/N with 0 ≤ K < N, got '{text}'").into()),
+            }
+        }
+    };
+    let opts = CampaignOptions {
+        runs,
+        seed,
+        shard,
+        jobs,
+    };
+    let started = std::time::Instant::now();
+    let report = tandem::stress::run_campaign(&robot, &opts)?;
+    print!("{}", report.table());
+    println!("({:.1} s)", started.elapsed().as_secs_f64());
+    write_report(&report, &out)?;
+    verdict(&report)
 }
 
 fn run(problem: &str, out: Option<std::path::PathBuf>, quiet: bool) -> Result<(), Box<dyn std::error::Error>> {

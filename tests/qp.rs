@@ -200,9 +200,13 @@ fn persistent_solver_equals_a_fresh_one_over_a_trajectory() {
         }
         binding += qp.binding_dampers();
         let cp = qp.clarabel_problem();
+        let tol = qp.settings().solver.tol_feas;
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
             .equilibrate_enable(false)
+            .tol_gap_abs(tol)
+            .tol_gap_rel(tol)
+            .tol_feas(tol)
             .build()
             .unwrap();
         let mut fresh = DefaultSolver::new(&cp.p, &cp.q, &cp.a, &cp.b, &cp.cones, settings).unwrap();
@@ -631,7 +635,7 @@ fn an_obstacle_on_the_path_with_the_hard_task_falls_back() {
 }
 
 #[test]
-fn conflicting_inequalities_fall_back_to_the_box_only_qp_within_bounds() {
+fn conflicting_inequalities_fall_back_to_the_relaxed_dampers_within_bounds() {
     // q2 starts below its lower limit: the damper demands q̇2 ≥ 3 rad/s while
     // the velocity bound allows 1.5 rad/s — no u satisfies both, even with a
     // soft task.
@@ -641,14 +645,18 @@ fn conflicting_inequalities_fall_back_to_the_box_only_qp_within_bounds() {
     let cmd = qp.control(&q, 0.0).unwrap().clone();
     match cmd.status {
         ControlStatus::FellBack {
-            fallback: Fallback::BoxOnly,
+            fallback: Fallback::RelaxedDampers,
             reason: QpFailure::Infeasible,
             unmet,
         } => assert!(unmet.joint_limits && !unmet.velocity && !unmet.obstacles, "{unmet:?}"),
-        other => panic!("expected the box-only fallback, got {other:?}"),
+        other => panic!("expected the relaxed-damper fallback, got {other:?}"),
     }
-    // The box-only QP is certified for its own rows.
+    // The relaxed QP is certified for its own rows, and it drives q2 back
+    // towards its range about as fast as the bound allows (σ is minimised
+    // together with a 1e−6-weighted tracking cost, so it is minimal up to
+    // that trade-off).
     assert!(cmd.diagnostics.certificate.unwrap().certified());
+    assert!((cmd.u[3] - 1.5).abs() < 1e-4, "q̇2 = {}", cmd.u[3]);
     let (lo, hi) = (&qp.settings().velocity.lower, &qp.settings().velocity.upper);
     assert!(
         cmd.u
@@ -1175,4 +1183,155 @@ fn logs_and_summaries_count_the_cycles_that_call_clarabel() {
     );
     assert_eq!((summary.solver_cycles, summary.solver_cycle_time_us), (0, None));
     assert!(summary.certificate_worst.is_none());
+}
+
+/// The paper's blackboard line over 2 s instead of 20 s with the hard task
+/// and the velocity bounds only: the bounds make the hard QP infeasible.
+const HARD_SATURATED: &str = r#"
+name = "hard_saturated"
+robot = "robots/pmm2r.toml"
+[initial]
+q = [0.0, 0.0, 0.0, 0.7853981633974483, 1.5707963267948966]
+[task]
+kind = "planar_position"
+gain = 2.0
+[trajectory]
+kind = "line"
+start = [0.2, 0.8, 0.0]
+end = [3.2, 0.8, 0.0]
+duration = 2.0
+time_law = "quintic"
+[controller]
+kind = "qp"
+task = "hard"
+[simulation]
+dt = 0.01
+duration = 4.0
+integrator = "zoh"
+"#;
+
+/// A soft planar task whose start overlaps an obstacle (the platform disc
+/// of radius 0.25 m around a post of radius 0.1 m at 0.15 m), with joint
+/// and obstacle dampers.
+const OVERLAPPING_START: &str = r#"
+name = "overlapping_start"
+robot = "robots/pmm2r.toml"
+[initial]
+q = [0.0, 0.0, 0.0, 0.7853981633974483, 1.5707963267948966]
+[task]
+kind = "planar_position"
+gain = 2.0
+[trajectory]
+kind = "line"
+start = [0.2, 0.8, 0.0]
+end = [3.2, 0.8, 0.0]
+duration = 20.0
+time_law = "quintic"
+[controller]
+kind = "qp"
+task = "soft"
+[controller.joint_limits]
+influence = 0.3
+stopping = 0.05
+gain = 1.0
+q_min = [-3.141592653589793, 0.3]
+q_max = [3.141592653589793, 2.8]
+[controller.obstacle_dampers]
+influence = 0.3
+stopping = 0.1
+gain = 1.0
+[simulation]
+dt = 0.01
+duration = 6.0
+integrator = "zoh"
+[[obstacles]]
+name = "post"
+shape = "cylinder"
+radius = 0.1
+height = 1.0
+xyz = [0.15, -0.1, 0.0]
+"#;
+
+fn inline_scenario(text: &str) -> Scenario {
+    let dir = problems_dir().join("..");
+    Scenario::from_toml_str(text, &dir, &dir.join("inline.toml"), "inline").unwrap()
+}
+
+#[test]
+fn a_saturated_hard_task_falls_back_to_the_soft_task_and_no_solved_cycle_breaks_a_row() {
+    for integrator in [tandem::sim::Integrator::Zoh, tandem::sim::Integrator::Rk4] {
+        let mut s = inline_scenario(HARD_SATURATED);
+        s.simulation.integrator = integrator;
+        let mut qp = s.qp_controller().unwrap();
+        let mut rows = Vec::new();
+        let checked = tandem::stress::check_run(&s, &mut qp, Some(&mut rows)).unwrap();
+        assert!(
+            checked.violations.is_empty(),
+            "{integrator:?}: {:?}",
+            checked.violations.first()
+        );
+        let solved = rows.iter().filter(|r| r.status == "solved").count();
+        let soft = rows.iter().filter(|r| r.status == "fallback_soft_task").count();
+        assert!(
+            soft > 100 && solved > 10,
+            "{integrator:?}: {solved} solved, {soft} soft fallbacks"
+        );
+        assert_eq!(solved + soft, rows.len(), "{integrator:?}: other statuses");
+        // |q̇| ≤ 1.5, |v| ≤ 0.5, |ω| ≤ 1 on every logged command.
+        for r in &rows {
+            for (u, b) in r.u.iter().zip([0.5, 1.0, 1.5, 1.5]) {
+                assert!(u.abs() <= b + 1e-7, "{integrator:?} t = {}: {u} beyond {b}", r.t);
+            }
+        }
+    }
+}
+
+#[test]
+fn a_start_inside_an_obstacle_is_pushed_out_within_bounds_and_recovers() {
+    let s = inline_scenario(OVERLAPPING_START);
+    let mut qp = s.qp_controller().unwrap();
+    let mut rows = Vec::new();
+    let checked = tandem::stress::check_run(&s, &mut qp, Some(&mut rows)).unwrap();
+    assert!(checked.violations.is_empty(), "{:?}", checked.violations.first());
+    assert!(rows[0].min_distance.unwrap() < 0.0, "the start overlaps the post");
+    // While the dampers cannot hold, the QP with the dampers relaxed by the
+    // least uniform amount answers and says so: it pushes the platform out
+    // at the speed bound.
+    let first = &rows[0];
+    assert_eq!(first.status, "fallback_relaxed_dampers");
+    assert!(first.unmet.obstacles && !first.unmet.velocity, "{:?}", first.unmet);
+    assert!(
+        (first.u[0] + 0.5).abs() < 1e-7,
+        "v = {} (the post is ahead of the platform)",
+        first.u[0]
+    );
+    let escaping: Vec<f64> = rows
+        .iter()
+        .take_while(|r| r.status != "solved")
+        .map(|r| r.min_distance.unwrap())
+        .collect();
+    assert!(
+        escaping.windows(2).all(|w| w[1] > w[0]),
+        "the distance grows while the dampers are relaxed"
+    );
+    for r in &rows {
+        for (u, b) in r.u.iter().zip([0.5, 1.0, 1.5, 1.5]) {
+            assert!(u.abs() <= b + 1e-7, "t = {}: {u} beyond {b} ({})", r.t, r.status);
+        }
+        // q2 ∈ [0.3, 2.8] and its damper's margin ρ_s hold after every step.
+        assert!(
+            r.q[4] >= 0.35 - 1e-8 && r.q[4] <= 2.75 + 1e-8,
+            "t = {}: q2 = {}",
+            r.t,
+            r.q[4]
+        );
+    }
+    // Once clear of the stopping distance the QP is solved again and the
+    // distance stays above it.
+    let clear = rows
+        .iter()
+        .position(|r| r.min_distance.unwrap() >= 0.1 - 1e-3)
+        .expect("the robot gets clear");
+    assert!(rows[clear..].iter().all(|r| r.min_distance.unwrap() >= 0.1 - 1e-3));
+    assert!(rows[clear..].iter().filter(|r| r.status == "solved").count() > rows.len() / 2);
 }

@@ -135,6 +135,14 @@ impl RowKinds {
 pub enum Fallback {
     /// The soft-task QP (task slack δ) instead of the hard one.
     SoftTask,
+    /// The soft-task QP without the acceleration limits (velocity bounds,
+    /// wheel speeds and dampers kept).
+    NoAccelerationLimit,
+    /// The soft-task QP with the damper rows relaxed by the least uniform
+    /// amount that makes them compatible with the velocity box, the
+    /// acceleration limit and the wheel speeds (see the QP controller's
+    /// docs).
+    RelaxedDampers,
     /// The soft-task QP with the velocity box (tightened by the acceleration
     /// limit) and the wheel-speed rows only: dampers dropped.
     BoxOnly,
@@ -156,6 +164,8 @@ impl ControlStatus {
             ControlStatus::Feasible => "feasible_uncertified",
             ControlStatus::FellBack { fallback, .. } => match fallback {
                 Fallback::SoftTask => "fallback_soft_task",
+                Fallback::NoAccelerationLimit => "fallback_no_acceleration_limit",
+                Fallback::RelaxedDampers => "fallback_relaxed_dampers",
                 Fallback::BoxOnly => "fallback_box_only",
                 Fallback::DampedPseudoInverse => "fallback_damped_pinv",
                 Fallback::SafeStop => "fallback_safe_stop",

@@ -51,12 +51,21 @@
 //!   [`ControlStatus::FellBack`] with why the QP before it failed and which
 //!   kinds of rows the command does not satisfy ([`RowKinds`]):
 //!   1. the soft-task QP with all rows (when the primary task is hard);
-//!   2. the soft-task QP with the velocity box (tightened by the
+//!   2. with acceleration limits: the soft-task QP without them (the
+//!      position limits and obstacles come first);
+//!   3. the soft-task QP with the damper rows (joint, steering, obstacle)
+//!      relaxed by the least uniform amount σ (a distance per row, in the
+//!      units of u) under which they can hold together with the velocity
+//!      box, the acceleration limit and the wheel speeds — found by the
+//!      active-set method over (u, σ) whatever the backend. A robot started
+//!      inside an obstacle or beyond a joint limit is then pushed out as
+//!      fast as its bounds allow;
+//!   4. the soft-task QP with the velocity box (tightened by the
 //!      acceleration limit) and the wheel-speed rows only: the dampers are
 //!      dropped;
-//!   3. the damped pseudo-inverse law without inequalities, scaled
+//!   5. the damped pseudo-inverse law without inequalities, scaled
 //!      uniformly into the velocity box;
-//!   4. u = 0.
+//!   6. u = 0.
 //!
 //! # Memory
 //!
@@ -94,7 +103,8 @@ pub enum Backend {
 }
 
 /// Solver settings (validated at construction). The tolerances and limits
-/// are Clarabel's.
+/// are Clarabel's (defaults: tolerances 1e−10, 100 iterations, no time
+/// limit).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolverSettings {
     /// Which solver answers the QP.
@@ -122,9 +132,12 @@ impl Default for SolverSettings {
     fn default() -> Self {
         SolverSettings {
             backend: Backend::ActiveSet,
-            tol_gap_abs: 1e-8,
-            tol_gap_rel: 1e-8,
-            tol_feas: 1e-8,
+            // Tighter than Clarabel's own defaults (1e−8): an interior-point
+            // answer at 1e−8 breaks rows by up to ~1e−7 and misses the
+            // certificate's complementarity tolerance in some cycles.
+            tol_gap_abs: 1e-10,
+            tol_gap_rel: 1e-10,
+            tol_feas: 1e-10,
             max_iter: 100,
             time_limit: f64::INFINITY,
             equilibrate: false,
@@ -183,8 +196,10 @@ pub struct ObstacleDamper {
     pub gain: f64,
     /// Number of obstacle rows. `None`: one row per pair. `Some(k)`: k rows,
     /// filled each cycle with the k pairs of smallest distance (a pair is
-    /// only left out while k closer pairs exist). Fewer rows make the KKT
-    /// system smaller: Clarabel's solve time grows with the row count.
+    /// only left out while k closer pairs exist). Fewer rows make the QP
+    /// smaller; but while more than k pairs are within the influence
+    /// distance, the pairs beyond the k closest have no row, and the
+    /// stopping distance is not promised for them.
     pub max_rows: Option<usize>,
 }
 
@@ -464,6 +479,16 @@ pub struct QpController {
     /// it keeps.
     h_box: Vec<f64>,
     box_rows: Vec<bool>,
+    /// h without the acceleration part of the box rows.
+    h_free: Vec<f64>,
+    /// h with the damper parts relaxed by the least uniform violation, and
+    /// the problem that finds it (over (x, σ)).
+    h_relaxed: Vec<f64>,
+    relax: DualActiveSet,
+    relax_hess: Vec<f64>,
+    relax_f: Vec<f64>,
+    relax_g: Vec<f64>,
+    relax_h: Vec<f64>,
     /// Rows handed to Clarabel when a selection leaves rows out (those are
     /// zero with h = 1).
     g_sel: Vec<f64>,
@@ -679,6 +704,13 @@ impl QpController {
             h: vec![0.0; n_in],
             box_parts: vec![[f64::INFINITY; 3]; n_in],
             h_box: vec![0.0; n_in],
+            h_free: vec![0.0; n_in],
+            h_relaxed: vec![0.0; n_in],
+            relax: DualActiveSet::new(n_u + 1, 0, 2 * n_in),
+            relax_hess: vec![0.0; (n_u + 1) * (n_u + 1)],
+            relax_f: vec![0.0; n_u + 1],
+            relax_g: vec![0.0; 2 * n_in * (n_u + 1)],
+            relax_h: vec![0.0; 2 * n_in],
             box_rows: vec![false; n_in],
             g_sel: vec![0.0; n_in * n_u],
             h_sel: vec![0.0; n_in],
@@ -904,11 +936,14 @@ impl QpController {
                             }
                         }
                     }
+                    let [vel, _, damp] = self.box_parts[r];
+                    self.h_free[r] = vel.min(damp);
                     if bound.is_finite() {
                         g[i] = if upper { 1.0 } else { -1.0 };
                         self.h[r] = bound;
                     } else {
                         self.h[r] = 1.0;
+                        self.h_free[r] = 1.0;
                     }
                 }
                 Row::Wheel { w, upper } => {
@@ -927,6 +962,7 @@ impl QpController {
                     }
                     self.h[r] = self.settings.wheel_speed.map_or(1.0, |l| l.max);
                     self.h_box[r] = self.h[r];
+                    self.h_free[r] = self.h[r];
                     self.box_rows[r] = true;
                 }
                 Row::Obstacle { slot } => {
@@ -945,9 +981,11 @@ impl QpController {
                             *gc = -rc;
                         }
                         self.h[r] = o.gain * (rep.distance - o.stopping) / (o.influence - o.stopping) + rep.offset;
+                        self.h_free[r] = self.h[r];
                         self.active_dampers += 1;
                     } else {
                         self.h[r] = 1.0;
+                        self.h_free[r] = 1.0;
                     }
                 }
             }
@@ -1021,6 +1059,8 @@ impl QpController {
         let m = if soft { 0 } else { self.tr.task.dim() };
         let (h, include) = match sel {
             Selection::All => (&self.h[..], None),
+            Selection::NoAcceleration => (&self.h_free[..], None),
+            Selection::Relaxed => (&self.h_relaxed[..], None),
             Selection::BoxOnly => (&self.h_box[..], Some(&self.box_rows[..])),
         };
         Certificate::evaluate(
@@ -1053,6 +1093,8 @@ impl QpController {
         if self.settings.solver.backend == Backend::ActiveSet {
             let (h, include) = match sel {
                 Selection::All => (&self.h[..], None),
+                Selection::NoAcceleration => (&self.h_free[..], None),
+                Selection::Relaxed => (&self.h_relaxed[..], None),
                 Selection::BoxOnly => (&self.h_box[..], Some(&self.box_rows[..])),
             };
             let outcome = if soft {
@@ -1159,17 +1201,19 @@ impl QpController {
         let n_in = self.rows.len();
         self.clarabel_called = true;
         self.clarabel_solves += 1;
-        if sel == Selection::BoxOnly {
-            for r in 0..n_in {
-                let keep = self.box_rows[r] && self.h_box[r].is_finite();
-                for c in 0..n_u {
-                    self.g_sel[r * n_u + c] = if keep { self.g[r * n_u + c] } else { 0.0 };
-                }
-                self.h_sel[r] = if keep { self.h_box[r] } else { 1.0 };
+        let (h, keep): (&[f64], Option<&[bool]>) = match sel {
+            Selection::All => (&self.h, None),
+            Selection::NoAcceleration => (&self.h_free, None),
+            Selection::Relaxed => (&self.h_relaxed, None),
+            Selection::BoxOnly => (&self.h_box, Some(&self.box_rows)),
+        };
+        // Rows left out, or without a finite bound, are zero with h = 1.
+        for r in 0..n_in {
+            let kept = keep.is_none_or(|k| k[r]) && h[r].is_finite();
+            for c in 0..n_u {
+                self.g_sel[r * n_u + c] = if kept { self.g[r * n_u + c] } else { 0.0 };
             }
-        } else {
-            self.g_sel.copy_from_slice(&self.g);
-            self.h_sel.copy_from_slice(&self.h);
+            self.h_sel[r] = if kept { h[r] } else { 1.0 };
         }
         for i in 0..m {
             for c in 0..n_eta {
@@ -1231,6 +1275,93 @@ impl QpController {
         }
         self.iterations = problem.solver.solution.iterations;
         status
+    }
+
+    /// Finds the least uniform relaxation σ of the damper rows (joint,
+    /// steering and obstacle dampers, each normalised) under which the soft
+    /// QP's rows can hold with the velocity box, the acceleration limit and
+    /// the wheel speeds kept exact: `min ½σ² + ½εxᵀHx` over (x, σ), x = u − u₀
+    /// (ε small, so that σ is minimised first). Writes the relaxed rows into
+    /// `self.h_relaxed` (σ enlarged by 1e−6 relative, 1e−9 absolute, so that
+    /// the relaxed QP is strictly feasible); false when even the box rows
+    /// cannot hold. Needs the soft dense QP and u₀ of this cycle.
+    fn relax_dampers(&mut self) -> bool {
+        self.build_dense(true);
+        if !self.closed_form(1.0 / self.settings.slack_weight) {
+            return false;
+        }
+        let n_u = self.u_prev.len();
+        let n1 = n_u + 1;
+        let n_in = self.rows.len();
+        let scale = self.hess.iter().step_by(n_u + 1).fold(0.0_f64, |m, v| m.max(v.abs()));
+        let eps = 1e-6 / (1.0 + scale);
+        self.relax_hess.iter_mut().for_each(|v| *v = 0.0);
+        for i in 0..n_u {
+            for j in 0..n_u {
+                self.relax_hess[i * n1 + j] = eps * self.hess[i * n_u + j];
+            }
+        }
+        self.relax_hess[n_u * n1 + n_u] = 1.0;
+        self.relax_f.iter_mut().for_each(|v| *v = 0.0);
+        self.relax_g.iter_mut().for_each(|v| *v = 0.0);
+        // Rows 0..n_in: the exact parts (box: velocity and acceleration;
+        // wheels); rows n_in..2n_in: the damper parts, with −σ‖G_r‖.
+        for (r, row) in self.rows.iter().enumerate() {
+            let gr = &self.g[r * n_u..(r + 1) * n_u];
+            let gu0: f64 = gr.iter().zip(&self.u0).map(|(a, b)| a * b).sum();
+            let norm = gr.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let (exact, damper) = match row {
+                Row::Box { .. } => (self.h_box[r], self.box_parts[r][2]),
+                Row::Wheel { .. } => (self.h[r], f64::INFINITY),
+                Row::Obstacle { .. } if norm > 0.0 => (f64::INFINITY, self.h[r]),
+                Row::Obstacle { .. } => (f64::INFINITY, f64::INFINITY),
+            };
+            let (a, b) = (r, n_in + r);
+            if exact.is_finite() && norm > 0.0 {
+                self.relax_g[a * n1..a * n1 + n_u].copy_from_slice(gr);
+                self.relax_h[a] = exact - gu0;
+            } else {
+                self.relax_h[a] = 1.0;
+            }
+            if damper.is_finite() && norm > 0.0 {
+                self.relax_g[b * n1..b * n1 + n_u].copy_from_slice(gr);
+                self.relax_g[b * n1 + n_u] = -norm;
+                self.relax_h[b] = damper - gu0;
+            } else {
+                self.relax_h[b] = 1.0;
+            }
+        }
+        let outcome = self.relax.solve(
+            &self.relax_hess,
+            &self.relax_f,
+            &[],
+            &[],
+            &self.relax_g,
+            &self.relax_h,
+            None,
+        );
+        if outcome != Outcome::Optimal {
+            return false;
+        }
+        let sigma = self.relax.x()[n_u].max(0.0) * (1.0 + 1e-6) + 1e-9;
+        if !sigma.is_finite() {
+            return false;
+        }
+        for (r, row) in self.rows.iter().enumerate() {
+            let gr = &self.g[r * n_u..(r + 1) * n_u];
+            let norm = gr.iter().map(|v| v * v).sum::<f64>().sqrt();
+            self.h_relaxed[r] = match row {
+                Row::Box { .. } => {
+                    let [vel, acc, damp] = self.box_parts[r];
+                    let h = vel.min(acc).min(damp + sigma);
+                    if h.is_finite() { h } else { 1.0 }
+                }
+                Row::Wheel { .. } => self.h[r],
+                Row::Obstacle { .. } if norm > 0.0 => self.h[r] + sigma * norm,
+                Row::Obstacle { .. } => self.h[r],
+            };
+        }
+        true
     }
 
     /// The kinds of rows (with the parts of each box bound, and the
@@ -1322,6 +1453,12 @@ impl QpController {
             Attempt::Failed(reason) => {
                 let fallback = if !soft && self.attempt(true, Selection::All).answered() {
                     Fallback::SoftTask
+                } else if self.settings.acceleration.is_some()
+                    && self.attempt(true, Selection::NoAcceleration).answered()
+                {
+                    Fallback::NoAccelerationLimit
+                } else if self.relax_dampers() && self.attempt(true, Selection::Relaxed).answered() {
+                    Fallback::RelaxedDampers
                 } else if self.attempt(true, Selection::BoxOnly).answered() {
                     Fallback::BoxOnly
                 } else {
@@ -1356,6 +1493,10 @@ impl QpController {
 enum Selection {
     /// Every row.
     All,
+    /// Every row, the box rows without their acceleration part.
+    NoAcceleration,
+    /// Every row, the damper parts relaxed ([`QpController::relax_dampers`]).
+    Relaxed,
     /// Box (velocity and acceleration parts) and wheel-speed rows.
     BoxOnly,
 }

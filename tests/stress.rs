@@ -1,0 +1,236 @@
+//! The constraint-violation campaign (`tandem stress`): random closed loops
+//! on the four shipped robots, every certified cycle checked against rows
+//! built independently of the QP, and the checker itself shown to catch a
+//! controller that breaks its rows.
+
+mod common;
+
+use common::*;
+use tandem::control::{Command, ControlStatus, Controller};
+use tandem::stress::{CampaignOptions, StressReport, StressRobot, check_run, draw_case, run_campaign};
+
+/// Runs per robot: 4 × 520 = 2080 closed loops.
+const RUNS: usize = 520;
+
+#[test]
+fn campaign_of_random_closed_loops_finds_no_violation() {
+    let mut reports = Vec::new();
+    for name in ["pmm2r", "frankie", "omni_panda", "car_panda"] {
+        let robot = StressRobot::load(name).unwrap();
+        let opts = CampaignOptions {
+            runs: RUNS,
+            seed: 2026,
+            ..Default::default()
+        };
+        let report = run_campaign(&robot, &opts).unwrap();
+        eprintln!("{}", report.table());
+        assert_eq!(report.runs, RUNS);
+        assert!(report.panics.is_empty(), "{name}: panics {:?}", report.panics);
+        assert!(report.build_errors.is_empty(), "{name}: {:?}", report.build_errors);
+        assert!(
+            report.violations.is_empty(),
+            "{name}: violations {:?}, worst {:#?}",
+            report.violations,
+            report.worst
+        );
+        reports.push(report);
+    }
+    let all = StressReport::merge(reports);
+    assert_eq!(all.runs, 4 * RUNS);
+    assert!(all.clean());
+    // The campaign exercises what it claims to: certified QP cycles, the
+    // fallbacks, the other laws.
+    for status in ["solved", "exact", "fallback_soft_task", "fallback_box_only"] {
+        assert!(
+            all.status_counts.get(status).copied().unwrap_or(0) > 100,
+            "{status}: {:?}",
+            all.status_counts
+        );
+    }
+    assert!(
+        all.evaluations > all.cycles,
+        "RK4 runs evaluate the law four times a step"
+    );
+}
+
+#[test]
+fn drawn_cases_cover_every_kind_of_run() {
+    // Over 400 seeds on a unicycle robot, every option of the generator
+    // occurs; a case is a deterministic function of its seed.
+    let robot = StressRobot::load("frankie").unwrap();
+    let descriptions: Vec<String> = (0..400)
+        .map(|i| draw_case(&robot, tandem::stress::run_seed(5, i)).unwrap().description)
+        .collect();
+    for needle in [
+        "pinv",
+        "qp, hard",
+        "qp, soft",
+        "decomposed",
+        "clarabel",
+        "active_set",
+        "accel",
+        "joint dampers",
+        "obstacle dampers",
+        "2 closest pairs",
+        "rk4",
+        "zoh",
+        "overlapping",
+        "moving",
+        "unreachable",
+        "outside the joint limits",
+    ] {
+        let n = descriptions.iter().filter(|d| d.contains(needle)).count();
+        assert!(n >= 5, "'{needle}' in {n} of 400 cases");
+    }
+    let a = draw_case(&robot, 77).unwrap();
+    assert_eq!(a, draw_case(&robot, 77).unwrap());
+    assert_ne!(a.scenario, draw_case(&robot, 78).unwrap().scenario);
+}
+
+/// Labels the command `solved` after scaling it: rows break, and the status
+/// lies about it.
+struct Lying<'a> {
+    inner: &'a mut dyn Controller,
+    cmd: Option<Command>,
+}
+
+impl Controller for Lying<'_> {
+    fn name(&self) -> &str {
+        "qp"
+    }
+    fn robot(&self) -> &tandem::MobileManipulator {
+        self.inner.robot()
+    }
+    fn control(&mut self, q: &[f64], t: f64) -> tandem::Result<&Command> {
+        let mut cmd = self.inner.control(q, t)?.clone();
+        cmd.u.iter_mut().for_each(|u| *u *= 4.0);
+        cmd.status = ControlStatus::Solved;
+        Ok(self.cmd.insert(cmd))
+    }
+    fn commit(&mut self, u: &[f64]) {
+        self.inner.commit(u);
+    }
+}
+
+#[test]
+fn the_checks_catch_a_controller_that_breaks_its_rows() {
+    // Q2 with acceleration limits: a command four times the certified one
+    // breaks the velocity bounds, the acceleration limit and the dampers.
+    let mut s = scenario("qp_q2_obstacle.toml");
+    s.controller.acceleration_max = Some(tandem::problem::Gain::Scalar(2.0));
+    let mut honest = s.qp_controller().unwrap();
+    let clean = check_run(&s, &mut honest, None).unwrap();
+    assert!(clean.violations.is_empty(), "{:?}", clean.violations.first());
+    let mut inner = s.qp_controller().unwrap();
+    let mut lying = Lying {
+        inner: &mut inner,
+        cmd: None,
+    };
+    let found = check_run(&s, &mut lying, None).unwrap();
+    let mut kinds: Vec<&str> = found.violations.iter().map(|v| v.kind.as_str()).collect();
+    kinds.sort_unstable();
+    kinds.dedup();
+    for kind in ["velocity", "acceleration", "obstacles"] {
+        assert!(kinds.contains(&kind), "{kind} not caught (caught: {kinds:?})");
+    }
+}
+
+#[test]
+fn stress_command_shards_merge_and_replay() {
+    let dir = std::env::temp_dir().join(format!("tandem-stress-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let tandem = env!("CARGO_BIN_EXE_tandem");
+    let run = |args: &[&str]| std::process::Command::new(tandem).args(args).output().unwrap();
+    let mut files = Vec::new();
+    for k in 0..2 {
+        let out_dir = dir.join(format!("shard{k}"));
+        let shard = format!("{k}/2");
+        let out = run(&[
+            "stress",
+            "pmm2r",
+            "--runs",
+            "30",
+            "--seed",
+            "9",
+            "--jobs",
+            "1",
+            "--shard",
+            &shard,
+            "--out",
+            out_dir.to_str().unwrap(),
+        ]);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            stdout.contains("violations by kind") && stdout.contains("solved"),
+            "{stdout}"
+        );
+        files.push(out_dir.join("stress.json"));
+    }
+    let merged_dir = dir.join("merged");
+    let out = run(&[
+        "stress",
+        "--merge",
+        files[0].to_str().unwrap(),
+        files[1].to_str().unwrap(),
+        "--out",
+        merged_dir.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let merged: StressReport =
+        serde_json::from_str(&std::fs::read_to_string(merged_dir.join("stress.json")).unwrap()).unwrap();
+    // The two shards are the 30-run campaign, run in one piece here.
+    let whole = run_campaign(
+        &StressRobot::load("pmm2r").unwrap(),
+        &CampaignOptions {
+            runs: 30,
+            seed: 9,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(merged.runs, 30);
+    assert_eq!(merged.cycles, whole.cycles);
+    assert_eq!(merged.status_counts, whole.status_counts);
+    // Replay one seed: its folder holds a scenario that `tandem run` takes.
+    let seed = merged.status_seeds["solved"].to_string();
+    let replay_dir = dir.join("replay");
+    let out = run(&[
+        "stress",
+        "pmm2r",
+        "--replay",
+        &seed,
+        "--out",
+        replay_dir.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for f in [
+        "scenario.toml",
+        "trajectory.csv",
+        "summary.json",
+        "violations.json",
+        "topview.svg",
+    ] {
+        assert!(replay_dir.join(f).exists(), "{f}");
+    }
+    let again = run(&[
+        "run",
+        replay_dir.join("scenario.toml").to_str().unwrap(),
+        "--out",
+        dir.join("rerun").to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(again.status.success(), "{}", String::from_utf8_lossy(&again.stderr));
+    // Bad arguments fail with a message.
+    for args in [
+        &["stress", "pmm2r", "--shard", "2/2"][..],
+        &["stress", "pmm2r", "--runs", "0"][..],
+        &["stress"][..],
+        &["stress", "no-such-robot"][..],
+    ] {
+        let out = run(args);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        assert!(!out.stderr.is_empty(), "{args:?}: no message");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
