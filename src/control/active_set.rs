@@ -82,8 +82,8 @@ pub struct DualActiveSet {
     cap_in: usize,
     /// Cholesky factor of H (lower, row-major n × n).
     l: Vec<f64>,
-    /// J = L⁻ᵀQ̃, row-major n × n.
-    j: Vec<f64>,
+    /// Jᵀ with J = L⁻ᵀQ̃, row-major n × n: row k is column k of J.
+    jt: Vec<f64>,
     /// R (upper triangle, row-major n × n): column k for active entry k.
     r: Vec<f64>,
     d: Vec<f64>,
@@ -95,6 +95,9 @@ pub struct DualActiveSet {
     mult: Vec<f64>,
     in_active: Vec<bool>,
     row_norm: Vec<f64>,
+    /// Per inequality row: the violation above which it is added
+    /// (normalised), or infinity when the row takes no part.
+    row_tol: Vec<f64>,
     lambda: Vec<f64>,
     nu: Vec<f64>,
     iterations: usize,
@@ -117,7 +120,7 @@ impl DualActiveSet {
             cap_eq: max_equalities,
             cap_in: max_inequalities,
             l: vec![0.0; n * n],
-            j: vec![0.0; n * n],
+            jt: vec![0.0; n * n],
             r: vec![0.0; n * n],
             d: vec![0.0; n],
             z: vec![0.0; n],
@@ -128,6 +131,7 @@ impl DualActiveSet {
             mult: Vec::with_capacity(n + 1),
             in_active: vec![false; max_inequalities],
             row_norm: vec![0.0; max_inequalities],
+            row_tol: vec![f64::INFINITY; max_inequalities],
             lambda: vec![0.0; max_inequalities],
             nu: vec![0.0; max_equalities],
             iterations: 0,
@@ -213,12 +217,17 @@ impl DualActiveSet {
         if !self.factor(hess) {
             return Outcome::Failed(FailReason::NotPositiveDefinite);
         }
-        // x = −H⁻¹f = −J Jᵀ f.
-        for k in 0..n {
-            self.d[k] = (0..n).map(|i| self.j[i * n + k] * f[i]).sum();
-        }
-        for i in 0..n {
-            self.x[i] = -(0..n).map(|k| self.j[i * n + k] * self.d[k]).sum::<f64>();
+        // x = −H⁻¹f = −J Jᵀ f (zero when f is).
+        self.x.iter_mut().for_each(|v| *v = 0.0);
+        if f.iter().any(|v| *v != 0.0) {
+            for (d, col) in self.d.iter_mut().zip(self.jt.chunks_exact(n)) {
+                *d = dot(col, f);
+            }
+            for (d, col) in self.d.iter().zip(self.jt.chunks_exact(n)) {
+                for (x, c) in self.x.iter_mut().zip(col) {
+                    *x -= d * c;
+                }
+            }
         }
         let included = |r: usize| include.is_none_or(|v| v[r]);
         for r in 0..m_i {
@@ -233,6 +242,12 @@ impl DualActiveSet {
             if included(r) && self.row_norm[r] == 0.0 && h[r] < 0.0 {
                 return Outcome::Infeasible;
             }
+            let norm = self.row_norm[r];
+            self.row_tol[r] = if included(r) && norm > 0.0 && h[r] != f64::INFINITY {
+                Self::ROW_TOLERANCE * (1.0 + h[r].abs() / norm)
+            } else {
+                f64::INFINITY
+            };
         }
         let cap = 4 * (n + m_i + m_e) + 20;
         let mut next_eq = 0;
@@ -247,15 +262,13 @@ impl DualActiveSet {
                 (Entry::Equality(i, sigma), sigma * s)
             } else {
                 let mut best: Option<(usize, f64)> = None;
-                for r in 0..m_i {
-                    let norm = self.row_norm[r];
-                    if !included(r) || self.in_active[r] || norm == 0.0 || h[r] == f64::INFINITY {
+                for (r, gr) in g.chunks_exact(n).enumerate() {
+                    let tol = self.row_tol[r];
+                    if tol == f64::INFINITY || self.in_active[r] {
                         continue;
                     }
-                    let v = dot(&g[r * n..(r + 1) * n], &self.x) - h[r];
-                    let scaled = v / norm;
-                    if scaled > Self::ROW_TOLERANCE * (1.0 + h[r].abs() / norm) && best.is_none_or(|(_, s)| scaled > s)
-                    {
+                    let scaled = (dot(gr, &self.x) - h[r]) / self.row_norm[r];
+                    if scaled > tol && best.is_none_or(|(_, s)| scaled > s) {
                         best = Some((r, scaled));
                     }
                 }
@@ -273,18 +286,19 @@ impl DualActiveSet {
                     return Outcome::Failed(FailReason::IterationCap);
                 }
                 let q = self.entries.len();
-                for k in 0..n {
-                    self.d[k] = (0..n).map(|i| self.j[i * n + k] * self.normal[i]).sum();
+                for (d, col) in self.d.iter_mut().zip(self.jt.chunks_exact(n)) {
+                    *d = dot(col, &self.normal);
                 }
                 let dnorm = self.d.iter().map(|v| v * v).sum::<f64>().sqrt();
                 let d2 = self.d[q..].iter().map(|v| v * v).sum::<f64>();
                 let dependent = d2.sqrt() <= Self::DEPENDENCE_TOLERANCE * dnorm;
-                for i in 0..n {
-                    self.z[i] = if dependent {
-                        0.0
-                    } else {
-                        (q..n).map(|k| self.j[i * n + k] * self.d[k]).sum()
-                    };
+                self.z.iter_mut().for_each(|v| *v = 0.0);
+                if !dependent {
+                    for (d, col) in self.d[q..].iter().zip(self.jt[q * n..].chunks_exact(n)) {
+                        for (z, c) in self.z.iter_mut().zip(col) {
+                            *z += d * c;
+                        }
+                    }
                 }
                 // r = R⁻¹ d₁ (back substitution).
                 for i in (0..q).rev() {
@@ -370,20 +384,18 @@ impl DualActiveSet {
                 self.l[i * n + c] = v / d;
             }
         }
-        // L⁻¹ by forward substitution, column by column; J = (L⁻¹)ᵀ.
-        self.j.iter_mut().for_each(|v| *v = 0.0);
-        for c in 0..n {
-            // Column c of L⁻¹: solve L y = e_c; y_i = 0 for i < c.
-            for i in c..n {
+        // J = L⁻ᵀ, so Jᵀ = L⁻¹: forward substitution row by row,
+        // (L⁻¹)_ic = (δ_ic − Σ_{c≤k<i} L_ik (L⁻¹)_kc) / L_ii.
+        self.jt.iter_mut().for_each(|v| *v = 0.0);
+        for i in 0..n {
+            for c in 0..=i {
                 let mut v = if i == c { 1.0 } else { 0.0 };
                 for k in c..i {
-                    v -= self.l[i * n + k] * self.j[c * n + k];
+                    v -= self.l[i * n + k] * self.jt[k * n + c];
                 }
-                // Row c of J holds column c of L⁻¹ transposed: J[c][i] = L⁻¹[i][c].
-                self.j[c * n + i] = v / self.l[i * n + i];
+                self.jt[i * n + c] = v / self.l[i * n + i];
             }
         }
-        // J[c][i] = L⁻¹[i][c] means J = (L⁻¹)ᵀ. ✓
         self.r.iter_mut().for_each(|v| *v = 0.0);
         true
     }
@@ -424,11 +436,7 @@ impl DualActiveSet {
             self.d[k - 1] = rho;
             self.d[k] = 0.0;
             if s != 0.0 {
-                for i in 0..n {
-                    let (x, y) = (self.j[i * n + k - 1], self.j[i * n + k]);
-                    self.j[i * n + k - 1] = c * x + s * y;
-                    self.j[i * n + k] = -s * x + c * y;
-                }
+                rotate(&mut self.jt, n, k - 1, c, s);
             }
         }
         for i in 0..=q {
@@ -473,11 +481,7 @@ impl DualActiveSet {
                 self.r[col * n + c2] = c * x + s * y;
                 self.r[(col + 1) * n + c2] = -s * x + c * y;
             }
-            for i in 0..n {
-                let (x, y) = (self.j[i * n + col], self.j[i * n + col + 1]);
-                self.j[i * n + col] = c * x + s * y;
-                self.j[i * n + col + 1] = -s * x + c * y;
-            }
+            rotate(&mut self.jt, n, col, c, s);
         }
     }
 
@@ -512,12 +516,25 @@ impl DualActiveSet {
     }
 }
 
+/// Rows `a` and `a + 1` of the row-major `m` (row length n) ←
+/// `[c s; −s c]` times them.
+fn rotate(m: &mut [f64], n: usize, a: usize, c: f64, s: f64) {
+    let (first, second) = m[a * n..(a + 2) * n].split_at_mut(n);
+    for (x, y) in first.iter_mut().zip(second.iter_mut()) {
+        let (u, v) = (*x, *y);
+        *x = c * u + s * v;
+        *y = -s * u + c * v;
+    }
+}
+
 /// `(c, s, ρ)` with `[c s; −s c]·(a, b) = (ρ, 0)`.
 fn givens(a: f64, b: f64) -> (f64, f64, f64) {
     if b == 0.0 {
         return (1.0, 0.0, a);
     }
-    let rho = a.hypot(b);
+    // Plain √(a² + b²): the values here are far from overflow, and hypot's
+    // extra care costs a tenth of the solve.
+    let rho = (a * a + b * b).sqrt();
     (a / rho, b / rho, rho)
 }
 

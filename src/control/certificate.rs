@@ -82,24 +82,12 @@ impl Certificate {
         }
     }
 
-    /// Only the primal part, for a command without multipliers (a
-    /// fallback): the optimality residuals are set to infinity.
-    pub fn primal_only(g: &[f64], h: &[f64], include: Option<&[bool]>, x: &[f64]) -> Certificate {
-        Certificate {
-            primal: primal_residual(g, h, include, x),
-            equality: 0.0,
-            dual: f64::INFINITY,
-            stationarity: f64::INFINITY,
-            complementarity: f64::INFINITY,
-        }
-    }
-
     /// Evaluates the certificate of x with multipliers ν (length m_e) and λ
     /// (length m_i) for the QP `(H, f, A, b, G, h)`, all row-major dense
     /// (H: n × n full, A: m_e × n, G: m_i × n); `include` selects the
     /// inequality rows of the problem (`None`: all; an excluded row must
-    /// have λ_r = 0 and is not checked). `scratch` has length n. No
-    /// allocation. A non-finite input gives infinite residuals.
+    /// have λ_r = 0 and is not checked). `scratch` has length ≥ 3n. No
+    /// allocation. A NaN anywhere gives infinite residuals.
     #[allow(clippy::too_many_arguments)]
     pub fn evaluate(
         hess: &[f64],
@@ -115,60 +103,57 @@ impl Certificate {
         scratch: &mut [f64],
     ) -> Certificate {
         let n = x.len();
-        let (m_e, m_i) = (b.len(), h.len());
-        let inc = |r: usize| include.is_none_or(|v| v[r]);
-        let primal = primal_residual(g, h, include, x);
+        let (hx, rest) = scratch[..3 * n].split_at_mut(n);
+        let (at, gt) = rest.split_at_mut(n);
+        // One pass over the inequality rows: violation, normalised
+        // multiplier, complementarity, and Gᵀλ.
+        gt.iter_mut().for_each(|v| *v = 0.0);
+        let (mut primal, mut l_inf, mut l_neg, mut comp) = (0.0_f64, 0.0_f64, 0.0_f64, 0.0_f64);
+        let mut nan = false;
+        for (r, (gr, (&hr, &lr))) in g.chunks_exact(n).zip(h.iter().zip(lambda)).enumerate() {
+            if include.is_some_and(|v| !v[r]) {
+                continue;
+            }
+            let norm = gr.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let gx = dot(gr, x);
+            let v = if norm == 0.0 { -hr } else { (gx - hr) / norm };
+            nan |= v.is_nan() || lr.is_nan();
+            primal = primal.max(v);
+            let ln = lr * norm;
+            l_inf = l_inf.max(ln.abs());
+            l_neg = l_neg.max(-ln);
+            if lr != 0.0 {
+                comp = comp.max((lr * (hr - gx)).abs());
+                for (t, gc) in gt.iter_mut().zip(gr) {
+                    *t += gc * lr;
+                }
+            }
+        }
         let b_inf = b.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
         let mut eq = 0.0_f64;
-        for i in 0..m_e {
-            eq = eq.max((dot(&a[i * n..(i + 1) * n], x) - b[i]).abs());
-        }
-        let equality = eq / (1.0 + b_inf);
-        // Normalised multipliers.
-        let mut l_inf = 0.0_f64;
-        let mut l_neg = 0.0_f64;
-        for r in 0..m_i {
-            if !inc(r) {
-                continue;
-            }
-            let lr = lambda[r] * norm2(&g[r * n..(r + 1) * n]);
-            l_inf = l_inf.max(lr.abs());
-            l_neg = l_neg.max(-lr);
-        }
-        let dual = l_neg / (1.0 + l_inf);
-        let mut comp = 0.0_f64;
-        for r in 0..m_i {
-            if !inc(r) {
-                continue;
-            }
-            let s = h[r] - dot(&g[r * n..(r + 1) * n], x);
-            if lambda[r] != 0.0 {
-                comp = comp.max((lambda[r] * s).abs());
+        at.iter_mut().for_each(|v| *v = 0.0);
+        for ((ai, &bi), &ni) in a.chunks_exact(n).zip(b).zip(nu) {
+            eq = eq.max((dot(ai, x) - bi).abs());
+            for (t, ac) in at.iter_mut().zip(ai) {
+                *t += ac * ni;
             }
         }
-        let complementarity = comp / (1.0 + l_inf);
-        // Stationarity, term by term for the scale.
-        let (mut hx_inf, mut f_inf, mut at_inf, mut gt_inf, mut res_inf) =
-            (0.0_f64, 0.0_f64, 0.0_f64, 0.0_f64, 0.0_f64);
+        for (hc, row) in hx.iter_mut().zip(hess.chunks_exact(n)) {
+            *hc = dot(row, x);
+        }
+        let inf = |v: &[f64]| v.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+        let mut res_inf = 0.0_f64;
         for c in 0..n {
-            let hx: f64 = (0..n).map(|k| hess[c * n + k] * x[k]).sum();
-            let at: f64 = (0..m_e).map(|i| a[i * n + c] * nu[i]).sum();
-            let gt: f64 = (0..m_i).filter(|&r| inc(r)).map(|r| g[r * n + c] * lambda[r]).sum();
-            scratch[c] = hx + f[c] + at + gt;
-            hx_inf = hx_inf.max(hx.abs());
-            f_inf = f_inf.max(f[c].abs());
-            at_inf = at_inf.max(at.abs());
-            gt_inf = gt_inf.max(gt.abs());
-            res_inf = res_inf.max(scratch[c].abs());
+            res_inf = res_inf.max((hx[c] + f[c] + at[c] + gt[c]).abs());
         }
-        let stationarity = res_inf / (1.0 + hx_inf + f_inf + at_inf + gt_inf);
-        let nan_to_inf = |v: f64| if v.is_nan() { f64::INFINITY } else { v };
+        let stationarity = res_inf / (1.0 + inf(hx) + inf(f) + inf(at) + inf(gt));
+        let fix = |v: f64| if nan || v.is_nan() { f64::INFINITY } else { v };
         Certificate {
-            primal: nan_to_inf(primal),
-            equality: nan_to_inf(equality),
-            dual: nan_to_inf(dual),
-            stationarity: nan_to_inf(stationarity),
-            complementarity: nan_to_inf(complementarity),
+            primal: fix(primal),
+            equality: fix(eq / (1.0 + b_inf)),
+            dual: fix(l_neg / (1.0 + l_inf)),
+            stationarity: fix(stationarity),
+            complementarity: fix(comp / (1.0 + l_inf)),
         }
     }
 }
@@ -212,7 +197,7 @@ mod tests {
         let f = [-2.0, -2.0];
         let g = [1.0, 1.0];
         let h = [1.5];
-        let mut s = [0.0; 2];
+        let mut s = [0.0; 6];
         let c = Certificate::evaluate(&hess, &f, &[], &[], &g, &h, None, &[0.75, 0.75], &[], &[1.25], &mut s);
         assert!(c.certified(), "{c:?}");
         assert!(c.primal == 0.0 && c.stationarity < 1e-15);

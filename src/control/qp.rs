@@ -723,7 +723,7 @@ impl QpController {
             f_zero: vec![0.0; n_u],
             nu: vec![0.0; m],
             lambda: vec![0.0; n_in],
-            scratch: vec![0.0; n_u],
+            scratch: vec![0.0; 3 * n_u],
             active_set: DualActiveSet::new(n_u, m, n_in),
             certificate: Certificate::default(),
             clarabel_called: false,
@@ -1277,18 +1277,21 @@ impl QpController {
         status
     }
 
-    /// Finds the least uniform relaxation σ of the damper rows (joint,
-    /// steering and obstacle dampers, each normalised) under which the soft
-    /// QP's rows can hold with the velocity box, the acceleration limit and
-    /// the wheel speeds kept exact: `min ½σ² + ½εxᵀHx` over (x, σ), x = u − u₀
-    /// (ε small, so that σ is minimised first). Writes the relaxed rows into
-    /// `self.h_relaxed` (σ enlarged by 1e−6 relative, 1e−9 absolute, so that
-    /// the relaxed QP is strictly feasible); false when even the box rows
-    /// cannot hold. Needs the soft dense QP and u₀ of this cycle.
-    fn relax_dampers(&mut self) -> bool {
+    /// The soft QP with the damper rows (joint, steering and obstacle
+    /// dampers, each normalised) relaxed by the least uniform amount σ under
+    /// which they can hold with the velocity box, the acceleration limit and
+    /// the wheel speeds kept exact: one active-set solve of
+    /// `min ½σ² + ½ε xᵀHx` over (x, σ), x = u − u₀, ε = 1e−6/(1 + max H_ii)
+    /// (σ is minimised first, the task second). Its x-part is the minimiser
+    /// of the soft QP whose damper rows are relaxed by that σ, with the
+    /// multipliers λ = μ/ε of the (x, σ) problem's rows: the command is
+    /// certified against those relaxed rows (`self.h_relaxed`).
+    fn relax_dampers(&mut self) -> Attempt {
+        self.last_attempt = (true, Selection::Relaxed);
+        let failed = Attempt::Failed(QpFailure::Infeasible);
         self.build_dense(true);
         if !self.closed_form(1.0 / self.settings.slack_weight) {
-            return false;
+            return Attempt::Failed(QpFailure::NonFinite);
         }
         let n_u = self.u_prev.len();
         let n1 = n_u + 1;
@@ -1341,11 +1344,11 @@ impl QpController {
             None,
         );
         if outcome != Outcome::Optimal {
-            return false;
+            return failed;
         }
-        let sigma = self.relax.x()[n_u].max(0.0) * (1.0 + 1e-6) + 1e-9;
+        let sigma = self.relax.x()[n_u].max(0.0);
         if !sigma.is_finite() {
-            return false;
+            return failed;
         }
         for (r, row) in self.rows.iter().enumerate() {
             let gr = &self.g[r * n_u..(r + 1) * n_u];
@@ -1358,10 +1361,34 @@ impl QpController {
                 }
                 Row::Wheel { .. } => self.h[r],
                 Row::Obstacle { .. } if norm > 0.0 => self.h[r] + sigma * norm,
-                Row::Obstacle { .. } => self.h[r],
+                // A zero row (no motion changes this distance, e.g. a normal
+                // the platform cannot move along) cannot be relaxed by σ:
+                // it is left out, and reported unmet if it does not hold.
+                Row::Obstacle { .. } => self.h[r].max(1.0),
             };
         }
-        true
+        // The command and the multipliers of the relaxed rows: a box row's
+        // exact and damper parts share its G row, so their multipliers add.
+        let x = self.relax.x();
+        for ((u, x), u0) in self.cmd.u.iter_mut().zip(x).zip(&self.u0) {
+            *u = u0 + x;
+        }
+        let mu = self.relax.lambda();
+        for r in 0..n_in {
+            self.lambda[r] = (mu[r] + mu[n_in + r]) / eps;
+        }
+        self.certificate = self.certify(true, Selection::Relaxed);
+        self.solved_by = SolvedBy::ActiveSet {
+            active: self.relax.active_inequalities(),
+            iterations: self.relax.iterations(),
+        };
+        if self.certificate.certified() {
+            Attempt::Certified
+        } else if self.certificate.feasible() {
+            Attempt::Feasible
+        } else {
+            Attempt::Failed(QpFailure::Uncertified)
+        }
     }
 
     /// The kinds of rows (with the parts of each box bound, and the
@@ -1457,7 +1484,7 @@ impl QpController {
                     && self.attempt(true, Selection::NoAcceleration).answered()
                 {
                     Fallback::NoAccelerationLimit
-                } else if self.relax_dampers() && self.attempt(true, Selection::Relaxed).answered() {
+                } else if self.relax_dampers().answered() {
                     Fallback::RelaxedDampers
                 } else if self.attempt(true, Selection::BoxOnly).answered() {
                     Fallback::BoxOnly
