@@ -697,31 +697,32 @@ pub fn check_run(
     for row in &out.rows {
         *result.status_counts.entry(row.status.to_string()).or_insert(0) += 1;
     }
-    // After-step checks on the monitor's exact values.
+    // After-step checks on the monitor's exact values. A run is
+    // "protected" from a step at which the distance (joint margin) is at or
+    // above d_s (0) on, for as long as every step is certified (and, with
+    // capped rows, every near pair has a row); a protected run must never go
+    // below d_s − 1e−3 (−1e−6), however slowly it creeps there.
     if let Some(s) = &qp {
+        let (mut dist_protected, mut joint_protected) = (false, false);
         for (k, w) in out.rows.windows(2).enumerate() {
             let Some(&(certified, covered)) = checked.certified_steps.get(k) else {
                 continue;
             };
-            if !certified {
-                continue;
-            }
-            // With capped rows, a pair beyond the k closest has no row: the
-            // stopping distance is promised only while every near pair has
-            // one.
-            if let (Some(o), Some(d0), Some(d1)) = (&s.obstacles, w[0].min_distance, w[1].min_distance)
-                && covered
-                && d0 >= o.stopping
-                && d1 < o.stopping - DISTANCE_TOLERANCE
-            {
-                checked.report("distance_after_step", o.stopping - d1, w[1].t, w[0].status);
+            if let (Some(o), Some(d0), Some(d1)) = (&s.obstacles, w[0].min_distance, w[1].min_distance) {
+                dist_protected = certified && covered && (dist_protected || d0 >= o.stopping);
+                if dist_protected && d1 < o.stopping - DISTANCE_TOLERANCE {
+                    checked.report("distance_after_step", o.stopping - d1, w[1].t, w[0].status);
+                    dist_protected = false;
+                }
             }
             if s.joint_limits.is_some()
                 && let (Some(m0), Some(m1)) = (w[0].min_joint_margin, w[1].min_joint_margin)
-                && m0 >= 0.0
-                && m1 < -1e-6
             {
-                checked.report("joint_limits_after_step", -m1, w[1].t, w[0].status);
+                joint_protected = certified && (joint_protected || m0 >= 0.0);
+                if joint_protected && m1 < -1e-6 {
+                    checked.report("joint_limits_after_step", -m1, w[1].t, w[0].status);
+                    joint_protected = false;
+                }
             }
         }
     }

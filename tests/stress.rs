@@ -87,8 +87,8 @@ fn drawn_cases_cover_every_kind_of_run() {
     assert_ne!(a.scenario, draw_case(&robot, 78).unwrap().scenario);
 }
 
-/// Labels the command `solved` after scaling it: rows break, and the status
-/// lies about it.
+/// Labels every command of another law `solved`: its rows break, and the
+/// status lies about it.
 struct Lying<'a> {
     inner: &'a mut dyn Controller,
     cmd: Option<Command>,
@@ -103,7 +103,6 @@ impl Controller for Lying<'_> {
     }
     fn control(&mut self, q: &[f64], t: f64) -> tandem::Result<&Command> {
         let mut cmd = self.inner.control(q, t)?.clone();
-        cmd.u.iter_mut().for_each(|u| *u *= 4.0);
         cmd.status = ControlStatus::Solved;
         Ok(self.cmd.insert(cmd))
     }
@@ -114,23 +113,24 @@ impl Controller for Lying<'_> {
 
 #[test]
 fn the_checks_catch_a_controller_that_breaks_its_rows() {
-    // Q2 with acceleration limits: a command four times the certified one
-    // breaks the velocity bounds, the acceleration limit and the dampers.
-    let mut s = scenario("qp_q2_obstacle.toml");
+    // S1: the QP keeps clear of the table; the pseudo-inverse law, whose
+    // commands are here passed off as the QP's, drives the base into it.
+    // With an acceleration limit added, its command changes break that too.
+    let mut s = scenario("s1_whiteboard_qp.toml");
     s.controller.acceleration_max = Some(tandem::problem::Gain::Scalar(2.0));
     let mut honest = s.qp_controller().unwrap();
     let clean = check_run(&s, &mut honest, None).unwrap();
     assert!(clean.violations.is_empty(), "{:?}", clean.violations.first());
-    let mut inner = s.qp_controller().unwrap();
+    let mut pinv = s.pinv_controller().unwrap();
     let mut lying = Lying {
-        inner: &mut inner,
+        inner: &mut pinv,
         cmd: None,
     };
     let found = check_run(&s, &mut lying, None).unwrap();
     let mut kinds: Vec<&str> = found.violations.iter().map(|v| v.kind.as_str()).collect();
     kinds.sort_unstable();
     kinds.dedup();
-    for kind in ["velocity", "acceleration", "obstacles"] {
+    for kind in ["acceleration", "obstacles", "distance_after_step"] {
         assert!(kinds.contains(&kind), "{kind} not caught (caught: {kinds:?})");
     }
 }
