@@ -1,6 +1,6 @@
 //! One full control cycle (kinematics, distances, assembly, solve) of the
-//! pseudo-inverse law, of the QP, and of the QP with Clarabel called every
-//! cycle (`qp_every_cycle`: closed-form and working-set checks off), for
+//! pseudo-inverse law, of the QP (active-set backend, certificate included),
+//! and of the QP with the Clarabel backend (`qp_every_cycle`), for
 //! pmm2r and frankie with 0, 5, 10 and 20 obstacles, on the tracking state
 //! set; Frankie with 10 obstacles also on the saturated and loop sets (see
 //! `tandem::benchmark`; the loop set's states are replayed in order with

@@ -379,7 +379,7 @@ pub enum BackendSpec {
 pub struct SolverSpec {
     /// `"active_set"` (default) or `"clarabel"` (Clarabel every cycle).
     pub backend: Option<BackendSpec>,
-    /// Gap and feasibility tolerance (default 1e−8).
+    /// Clarabel's gap and feasibility tolerance (default 1e−10).
     pub tolerance: Option<f64>,
     /// Iteration cap (default 100).
     pub max_iter: Option<u32>,
