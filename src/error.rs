@@ -24,6 +24,39 @@ pub enum Error {
         source: std::io::Error,
     },
 
+    /// A file or folder could not be written (or created, or cleared).
+    #[error("cannot write '{}': {source}", path.display())]
+    Write {
+        /// The file or folder that was being written.
+        path: PathBuf,
+        /// The underlying I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+
+    /// An error found while loading a file, with that file's path (the
+    /// inner error names the field).
+    #[error("in '{}': {source}", path.display())]
+    InFile {
+        /// The robot, scenario or URDF file.
+        path: PathBuf,
+        /// What is wrong in it.
+        #[source]
+        source: Box<Error>,
+    },
+
+    /// A simulation run failed: a state or the task error became
+    /// non-finite, the run diverged, or it ended in a persistent safe stop.
+    #[error("run failed at step {step} (t = {time} s): {reason}")]
+    RunFailed {
+        /// The step at which the failure was detected.
+        step: usize,
+        /// Its time, s.
+        time: f64,
+        /// What went wrong.
+        reason: String,
+    },
+
     /// A robot or scenario file is not valid TOML or does not match the schema
     /// (unknown keys, missing keys, wrong types).
     #[error("invalid file '{}': {message}", path.display())]
@@ -127,6 +160,35 @@ pub enum Error {
 }
 
 impl Error {
+    /// The error without the [`Error::InFile`] wrappers that say which file
+    /// it was found in.
+    pub fn root(&self) -> &Error {
+        match self {
+            Error::InFile { source, .. } => source.root(),
+            other => other,
+        }
+    }
+
+    /// Attaches the file in which the error was found, unless the error
+    /// already names a file.
+    pub(crate) fn in_file(self, path: &std::path::Path) -> Error {
+        let own = match &self {
+            Error::Io { path, .. }
+            | Error::Write { path, .. }
+            | Error::Parse { path, .. }
+            | Error::Urdf { path, .. }
+            | Error::InFile { path, .. } => Some(path.as_path()),
+            _ => None,
+        };
+        if own == Some(path) {
+            return self;
+        }
+        Error::InFile {
+            path: path.to_path_buf(),
+            source: Box::new(self),
+        }
+    }
+
     /// Shorthand for [`Error::InvalidParameter`].
     pub(crate) fn param(name: impl Into<String>, reason: impl Into<String>) -> Self {
         Error::InvalidParameter {
@@ -134,6 +196,74 @@ impl Error {
             reason: reason.into(),
         }
     }
+}
+
+/// Largest length (m) accepted for a distance, a size or a coordinate in a
+/// robot or scenario file (1 km): larger values are typing errors, and they
+/// overflow the Gram matrices or make the distance queries fail.
+pub const MAX_LENGTH: f64 = 1e3;
+
+/// Checks that a number is finite.
+pub(crate) fn finite(name: &str, v: f64) -> Result<f64> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(Error::param(name, format!("must be finite, got {v}")))
+    }
+}
+
+/// Checks that every component is finite; the message names the component.
+pub(crate) fn finite_all(name: &str, v: &[f64]) -> Result<()> {
+    for (i, x) in v.iter().enumerate() {
+        if !x.is_finite() {
+            return Err(Error::param(format!("{name}[{i}]"), format!("must be finite, got {x}")));
+        }
+    }
+    Ok(())
+}
+
+/// Checks that a length or coordinate is finite and within ±[`MAX_LENGTH`].
+pub(crate) fn length(name: &str, v: f64) -> Result<f64> {
+    finite(name, v)?;
+    if v.abs() > MAX_LENGTH {
+        return Err(Error::param(name, format!("must be within ±{MAX_LENGTH} m, got {v}")));
+    }
+    Ok(v)
+}
+
+/// Checks that every component is finite and within ±[`MAX_LENGTH`].
+pub(crate) fn length_all(name: &str, v: &[f64]) -> Result<()> {
+    finite_all(name, v)?;
+    for (i, x) in v.iter().enumerate() {
+        if x.abs() > MAX_LENGTH {
+            return Err(Error::param(
+                format!("{name}[{i}]"),
+                format!("must be within ±{MAX_LENGTH} m, got {x}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Checks `0 < v` (finite), and `v ≤ max` when a bound is given.
+pub(crate) fn positive(name: &str, v: f64, max: Option<f64>) -> Result<f64> {
+    if !(v.is_finite() && v > 0.0) {
+        return Err(Error::param(name, format!("must be positive and finite, got {v}")));
+    }
+    if let Some(m) = max
+        && v > m
+    {
+        return Err(Error::param(name, format!("must be at most {m}, got {v}")));
+    }
+    Ok(v)
+}
+
+/// Checks `0 ≤ v` (finite).
+pub(crate) fn non_negative(name: &str, v: f64) -> Result<f64> {
+    if !(v.is_finite() && v >= 0.0) {
+        return Err(Error::param(name, format!("must be ≥ 0 and finite, got {v}")));
+    }
+    Ok(v)
 }
 
 /// Checks that `values` has length `expected` and only finite components.

@@ -45,7 +45,7 @@ use crate::control::{
     PinvController, PinvSettings, PseudoInverse, QpController, QpSettings, WheelSpeedLimits,
 };
 use crate::criteria::{Criterion, CriterionKind};
-use crate::error::{Error, Result};
+use crate::error::{Error, MAX_LENGTH, Result, finite, finite_all, length_all, non_negative, positive};
 use crate::kinematics::TaskRows;
 use crate::manipulability::Measure;
 use crate::math::transform_from_xyz_rpy;
@@ -319,6 +319,9 @@ pub enum HeadingSpec {
     Facing {
         /// The point.
         point: [f64; 2],
+        /// Radius around the point inside which the heading is undefined
+        /// (default [`HeadingLaw::FACING_MIN_DISTANCE`]), m.
+        min_distance: Option<f64>,
     },
 }
 
@@ -391,9 +394,8 @@ pub struct SolverSpec {
 pub struct ControllerSpec {
     /// Which controller.
     pub kind: ControllerKind,
-    /// Inverse used by `pinv`.
-    #[serde(default)]
-    pub pseudo_inverse: PinvKind,
+    /// Inverse used by `pinv` (default exact).
+    pub pseudo_inverse: Option<PinvKind>,
     /// μ for `damped`.
     pub damping: Option<f64>,
     /// ε_σ for `adaptive` (default 0.05).
@@ -564,6 +566,10 @@ pub struct Scenario {
     pub simulation: SimSettings,
     /// Obstacles.
     pub obstacles: Vec<Obstacle>,
+    /// What the file asks for that is legal but suspicious (e.g. an initial
+    /// configuration outside the joint limits); `tandem run` prints each on
+    /// stderr as `warning: …`.
+    pub warnings: Vec<String>,
 }
 
 /// Scenarios compiled into the binary: `(name, TOML text)`.
@@ -619,13 +625,53 @@ impl ObstacleSpec {
             }
         };
         let s = self.shape;
-        let shape = match s {
-            ShapeKind::Ball => {
-                unused("height", self.height.is_some())?;
-                ObstacleShape::Ball {
-                    radius: need(&self.radius, "radius", i, s)?,
-                }
+        let keys: &[&str] = match s {
+            ShapeKind::Ball => &["radius"],
+            ShapeKind::Cuboid => &["half_extents"],
+            ShapeKind::Capsule | ShapeKind::Cylinder => &["radius", "height"],
+            ShapeKind::Convex => &["points"],
+            ShapeKind::HalfSpace => &["normal"],
+        };
+        for (key, present) in [
+            ("radius", self.radius.is_some()),
+            ("height", self.height.is_some()),
+            ("half_extents", self.half_extents.is_some()),
+            ("points", self.points.is_some()),
+            ("normal", self.normal.is_some()),
+        ] {
+            if !keys.contains(&key) {
+                unused(key, present)?;
             }
+        }
+        let f = |key: &str| format!("obstacles[{i}].{key}");
+        let size = |key: &str, v: Option<f64>| -> Result<()> {
+            match v {
+                Some(v) => positive(&f(key), v, Some(MAX_OBSTACLE_SIZE)).map(|_| ()),
+                None => Ok(()),
+            }
+        };
+        size("radius", self.radius)?;
+        size("height", self.height)?;
+        if let Some(h) = &self.half_extents {
+            for (k, v) in h.iter().enumerate() {
+                positive(&f(&format!("half_extents[{k}]")), *v, Some(MAX_OBSTACLE_SIZE))?;
+            }
+        }
+        if let Some(points) = &self.points {
+            for (k, p) in points.iter().enumerate() {
+                length_all(&f(&format!("points[{k}]")), p)?;
+            }
+        }
+        if let Some(n) = &self.normal {
+            finite_all(&f("normal"), n)?;
+        }
+        length_all(&f("xyz"), &self.xyz)?;
+        finite_all(&f("rpy"), &self.rpy)?;
+        finite_all(&f("velocity"), &self.velocity)?;
+        let shape = match s {
+            ShapeKind::Ball => ObstacleShape::Ball {
+                radius: need(&self.radius, "radius", i, s)?,
+            },
             ShapeKind::Cuboid => ObstacleShape::Cuboid {
                 half_extents: need(&self.half_extents, "half_extents", i, s)?,
             },
@@ -655,22 +701,35 @@ impl ObstacleSpec {
     }
 }
 
-fn load_robot_value(value: &toml::Value, dir: &Path) -> Result<MobileManipulator> {
+/// Largest obstacle dimension (radius, height, half extent) accepted in a
+/// scenario file, m: far larger shapes make parry's penetration query fail.
+pub const MAX_OBSTACLE_SIZE: f64 = 100.0;
+
+/// Whether `robot = "…"` names a file (it has a folder part or a `.toml`
+/// extension) rather than a built-in robot.
+fn is_path(p: &str) -> bool {
+    let path = Path::new(p);
+    path.components().count() > 1 || path.extension().is_some() || p.contains('/') || p.contains('\\')
+}
+
+fn load_robot_value(value: &toml::Value, dir: &Path, builtin: bool) -> Result<MobileManipulator> {
     match value {
         toml::Value::String(p) => {
-            let path = dir.join(p);
-            if path.exists() {
-                return MobileManipulator::from_file(&path);
+            if !is_path(p) {
+                // A name is a built-in robot's name.
+                return crate::robot_file::load_robot_builtin(p);
             }
-            // Built-in robots by file stem (for the embedded scenarios).
-            let stem = Path::new(p)
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_default();
-            crate::robot_file::load_robot(&stem).map_err(|_| Error::Io {
-                path,
-                source: std::io::Error::new(std::io::ErrorKind::NotFound, "robot file not found"),
-            })
+            let path = dir.join(p);
+            if builtin && !path.exists() {
+                // A scenario compiled into the binary, run away from the
+                // source tree: its robot file is compiled in too.
+                let stem = Path::new(p)
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                return crate::robot_file::load_robot_builtin(&stem);
+            }
+            MobileManipulator::from_file(&path)
         }
         toml::Value::Table(_) => {
             let file: RobotFile = value.clone().try_into().map_err(|e: toml::de::Error| Error::Parse {
@@ -686,12 +745,438 @@ fn load_robot_value(value: &toml::Value, dir: &Path) -> Result<MobileManipulator
     }
 }
 
+/// The `[controller]` keys that belong to one controller kind only. The
+/// pseudo-inverse keys are also accepted under `kind = "qp"`, where they set
+/// the pseudo-inverse side of `tandem compare`.
+fn check_controller_keys(c: &ControllerSpec) -> Result<()> {
+    let pinv = [
+        ("pseudo_inverse", c.pseudo_inverse.is_some()),
+        ("damping", c.damping.is_some()),
+        ("eps_sigma", c.eps_sigma.is_some()),
+        ("mu_max", c.mu_max.is_some()),
+        ("null_space_norm_max", c.null_space_norm_max.is_some()),
+    ];
+    let qp = [
+        ("task", c.task.is_some()),
+        ("slack_weight", c.slack_weight.is_some()),
+        ("weights", c.weights.is_some()),
+        ("velocity_max", c.velocity_max.is_some()),
+        ("velocity_min", c.velocity_min.is_some()),
+        ("wheel_speed_max", c.wheel_speed_max.is_some()),
+        ("acceleration_max", c.acceleration_max.is_some()),
+        ("joint_limits", c.joint_limits.is_some()),
+        ("obstacle_dampers", c.obstacle_dampers.is_some()),
+        ("solver", c.solver.is_some()),
+    ];
+    let decomposed = [
+        ("platform_tracker", c.platform_tracker.is_some()),
+        ("eps1", c.eps1.is_some()),
+        ("eps2", c.eps2.is_some()),
+        ("gain_k", c.gain_k.is_some()),
+        ("heading", c.heading.is_some()),
+        ("preferred_arm", c.preferred_arm.is_some()),
+        ("centring_gain", c.centring_gain.is_some()),
+        ("alpha0", c.alpha0.is_some()),
+    ];
+    let kind = match c.kind {
+        ControllerKind::Pinv => "pinv",
+        ControllerKind::Qp => "qp",
+        ControllerKind::Decomposed => "decomposed",
+    };
+    type Keys<'a> = &'a [(&'a str, bool)];
+    let groups: [(Keys, &str, bool); 3] = [
+        (
+            &pinv,
+            "applies only to kind = \"pinv\" (and to the pseudo-inverse side of a \"qp\" file)",
+            matches!(c.kind, ControllerKind::Decomposed),
+        ),
+        (
+            &qp,
+            "applies only to kind = \"qp\"",
+            !matches!(c.kind, ControllerKind::Qp),
+        ),
+        (
+            &decomposed,
+            "applies only to kind = \"decomposed\"",
+            !matches!(c.kind, ControllerKind::Decomposed),
+        ),
+    ];
+    for (keys, why, foreign) in groups {
+        if !foreign {
+            continue;
+        }
+        if let Some((name, _)) = keys.iter().find(|(_, set)| *set) {
+            return Err(Error::param(
+                format!("controller.{name}"),
+                format!("{why}, not to kind = \"{kind}\""),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Stability limit of `gain·dt` for the linear error dynamics ė = −k e under
+/// the integrator: RK4 with the law re-evaluated at every stage is stable for
+/// k·dt < 2.785 (the real-axis bound of its stability region), a zero-order
+/// hold for k·dt < 2 (e_{k+1} = (1 − k·dt) e_k).
+pub fn gain_dt_limit(integrator: Integrator) -> f64 {
+    match integrator {
+        Integrator::Rk4 => 2.785,
+        Integrator::Zoh => 2.0,
+    }
+}
+
+fn orientation_numbers(o: &Option<OrientationSpec>) -> Result<()> {
+    match o {
+        None => Ok(()),
+        Some(OrientationSpec::Constant { rpy }) => finite_all("trajectory.orientation.rpy", rpy),
+        Some(OrientationSpec::Slerp {
+            from,
+            to,
+            duration,
+            start_time,
+            ..
+        }) => {
+            finite_all("trajectory.orientation.from", from)?;
+            finite_all("trajectory.orientation.to", to)?;
+            positive("trajectory.orientation.duration", *duration, None)?;
+            finite("trajectory.orientation.start_time", *start_time).map(|_| ())
+        }
+    }
+}
+
+/// Every number of a scenario file that the builders below do not check:
+/// finite, in range, of the right length for `robot`.
+fn check_file(file: &ScenarioFile, robot: &MobileManipulator) -> Result<()> {
+    let (nu, na) = (robot.n_u(), robot.arm().dof());
+    match &file.trajectory {
+        TrajectorySpec::Constant { point, orientation } => {
+            length_all("trajectory.point", point)?;
+            orientation_numbers(orientation)?;
+        }
+        TrajectorySpec::Line {
+            start,
+            end,
+            duration,
+            start_time,
+            orientation,
+            ..
+        } => {
+            length_all("trajectory.start", start)?;
+            length_all("trajectory.end", end)?;
+            positive("trajectory.duration", *duration, None)?;
+            finite("trajectory.start_time", *start_time)?;
+            orientation_numbers(orientation)?;
+        }
+        TrajectorySpec::Circle {
+            center,
+            radius,
+            period,
+            normal,
+            phase,
+            orientation,
+        } => {
+            length_all("trajectory.center", center)?;
+            positive("trajectory.radius", *radius, Some(MAX_LENGTH))?;
+            positive("trajectory.period", *period, None)?;
+            if let Some(n) = normal {
+                finite_all("trajectory.normal", n)?;
+            }
+            finite("trajectory.phase", *phase)?;
+            orientation_numbers(orientation)?;
+        }
+        TrajectorySpec::Waypoints {
+            points,
+            times,
+            orientation,
+            ..
+        } => {
+            for (i, p) in points.iter().enumerate() {
+                length_all(&format!("trajectory.points[{i}]"), p)?;
+            }
+            finite_all("trajectory.times", times)?;
+            orientation_numbers(orientation)?;
+        }
+    }
+    if let Gain::Vector(v) = &file.task.gain {
+        finite_all("task.gain", v)?;
+    }
+    let c = &file.controller;
+    check_controller_keys(c)?;
+    for (name, v) in [
+        ("damping", c.damping),
+        ("mu_max", c.mu_max),
+        ("centring_gain", c.centring_gain),
+    ] {
+        if let Some(v) = v {
+            non_negative(&format!("controller.{name}"), v)?;
+        }
+    }
+    for (name, v) in [
+        ("eps_sigma", c.eps_sigma),
+        ("null_space_norm_max", c.null_space_norm_max),
+        ("slack_weight", c.slack_weight),
+        ("wheel_speed_max", c.wheel_speed_max),
+        ("eps1", c.eps1),
+        ("eps2", c.eps2),
+    ] {
+        if let Some(v) = v {
+            positive(&format!("controller.{name}"), v, None)?;
+        }
+    }
+    if let Some(a) = c.alpha0 {
+        finite("controller.alpha0", a)?;
+    }
+    if let Some(k) = &c.gain_k {
+        for (i, v) in k.iter().enumerate() {
+            positive(&format!("controller.gain_k[{i}]"), *v, None)?;
+        }
+    }
+    if let Some(p) = &c.preferred_arm {
+        if p.len() != na {
+            return Err(Error::DimensionMismatch {
+                what: "controller.preferred_arm".into(),
+                expected: na,
+                got: p.len(),
+            });
+        }
+        finite_all("controller.preferred_arm", p)?;
+    }
+    match &c.heading {
+        Some(HeadingSpec::Constant { angle }) => {
+            finite("controller.heading.angle", *angle)?;
+        }
+        Some(HeadingSpec::Facing { point, min_distance }) => {
+            length_all("controller.heading.point", point)?;
+            if let Some(d) = min_distance {
+                positive("controller.heading.min_distance", *d, Some(MAX_LENGTH))?;
+            }
+        }
+        _ => {}
+    }
+    if let Some(w) = &c.weights {
+        if w.len() != nu {
+            return Err(Error::DimensionMismatch {
+                what: "controller.weights".into(),
+                expected: nu,
+                got: w.len(),
+            });
+        }
+        for (i, v) in w.iter().enumerate() {
+            positive(&format!("controller.weights[{i}]"), *v, None)?;
+        }
+    }
+    for (name, v) in [("velocity_max", &c.velocity_max), ("velocity_min", &c.velocity_min)] {
+        let Some(v) = v else { continue };
+        if v.len() != nu {
+            return Err(Error::DimensionMismatch {
+                what: format!("controller.{name} (one per component of u)"),
+                expected: nu,
+                got: v.len(),
+            });
+        }
+        if let Some(i) = v.iter().position(|x| x.is_nan()) {
+            return Err(Error::param(format!("controller.{name}[{i}]"), "is NaN"));
+        }
+    }
+    if let Some(v) = &c.velocity_max
+        && let Some(i) = v.iter().position(|x| *x < 0.0)
+    {
+        return Err(Error::param(
+            format!("controller.velocity_max[{i}]"),
+            format!("must be ≥ 0, got {}", v[i]),
+        ));
+    }
+    if let Some(v) = &c.velocity_min
+        && let Some(i) = v.iter().position(|x| *x > 0.0)
+    {
+        return Err(Error::param(
+            format!("controller.velocity_min[{i}]"),
+            format!("must be ≤ 0, got {}", v[i]),
+        ));
+    }
+    if let Some(a) = &c.acceleration_max {
+        let v = a.values();
+        if v.len() != 1 && v.len() != nu {
+            return Err(Error::DimensionMismatch {
+                what: "controller.acceleration_max (1 value or one per component of u)".into(),
+                expected: nu,
+                got: v.len(),
+            });
+        }
+        for (i, x) in v.iter().enumerate() {
+            positive(&format!("controller.acceleration_max[{i}]"), *x, None)?;
+        }
+    }
+    if let Some(j) = &c.joint_limits {
+        let w = |k: &str| format!("controller.joint_limits.{k}");
+        non_negative(&w("stopping"), j.stopping)?;
+        finite(&w("influence"), j.influence)?;
+        if j.influence <= j.stopping {
+            return Err(Error::param(
+                w("influence"),
+                format!("must exceed stopping = {}, got {}", j.stopping, j.influence),
+            ));
+        }
+        if let Some(g) = j.gain {
+            positive(&w("gain"), g, None)?;
+        }
+        let lims = robot.arm().joints();
+        for (key, v) in [("q_min", &j.q_min), ("q_max", &j.q_max)] {
+            let Some(v) = v else { continue };
+            if v.len() != na {
+                return Err(Error::DimensionMismatch {
+                    what: w(key),
+                    expected: na,
+                    got: v.len(),
+                });
+            }
+            if let Some(i) = v.iter().position(|x| x.is_nan()) {
+                return Err(Error::param(format!("{}[{i}]", w(key)), "is NaN"));
+            }
+        }
+        for i in 0..na {
+            let lo = j.q_min.as_ref().map_or(lims[i].limits.min, |v| v[i]);
+            let hi = j.q_max.as_ref().map_or(lims[i].limits.max, |v| v[i]);
+            if lo >= hi {
+                return Err(Error::param(
+                    format!("{}[{i}]", w("q_min")),
+                    format!("need q_min < q_max, got q_min = {lo} ≥ q_max = {hi}"),
+                ));
+            }
+        }
+    }
+    if let Some(o) = &c.obstacle_dampers {
+        let w = |k: &str| format!("controller.obstacle_dampers.{k}");
+        non_negative(&w("stopping"), o.stopping)?;
+        finite(&w("influence"), o.influence)?;
+        if o.influence <= o.stopping {
+            return Err(Error::param(
+                w("influence"),
+                format!("must exceed stopping = {}, got {}", o.stopping, o.influence),
+            ));
+        }
+        if let Some(g) = o.gain {
+            positive(&w("gain"), g, None)?;
+        }
+        if o.max_rows == Some(0) {
+            return Err(Error::param(
+                w("max_rows"),
+                "must be ≥ 1 (leave it out for one row per pair)",
+            ));
+        }
+    }
+    for (i, cr) in c.criteria.iter().enumerate() {
+        let w = |k: &str| format!("controller.criteria[{i}].{k}");
+        match cr {
+            CriterionSpec::JointCentering { gain, target, range } => {
+                non_negative(&w("gain"), *gain)?;
+                if let Some(t) = target {
+                    finite_all(&w("target"), t)?;
+                }
+                if let Some(r) = range {
+                    for (k, v) in r.iter().enumerate() {
+                        positive(&format!("{}[{k}]", w("range")), *v, None)?;
+                    }
+                }
+            }
+            CriterionSpec::Manipulability { gain, .. } => {
+                non_negative(&w("gain"), *gain)?;
+            }
+            CriterionSpec::Obstacle {
+                gain,
+                influence_distance,
+            } => {
+                non_negative(&w("gain"), *gain)?;
+                positive(&w("influence_distance"), *influence_distance, Some(MAX_LENGTH))?;
+            }
+        }
+    }
+    let sim = &file.simulation;
+    positive("simulation.dt", sim.dt, None)?;
+    positive("simulation.duration", sim.duration, None)?;
+    if sim.dt > sim.duration {
+        return Err(Error::param(
+            "simulation.dt",
+            format!(
+                "must not exceed simulation.duration = {} s, got {} s",
+                sim.duration, sim.dt
+            ),
+        ));
+    }
+    Ok(())
+}
+
 impl Scenario {
+    /// Checks that need the built scenario: gain × dt within the
+    /// integrator's stability limit (an error), and an initial state inside
+    /// the joint and steering limits (a warning).
+    fn check_consistency(&self) -> Result<Vec<String>> {
+        let dt = self.simulation.dt;
+        let limit = gain_dt_limit(self.simulation.integrator);
+        let integrator = match self.simulation.integrator {
+            Integrator::Rk4 => "RK4",
+            Integrator::Zoh => "ZOH",
+        };
+        let mut gains: Vec<(&str, f64)> = vec![("task.gain", self.task.max_gain())];
+        if matches!(self.task.rows(), TaskRows::Pose | TaskRows::Planar) {
+            gains.push(("task.orientation_gain", self.task.orientation_gain()));
+        }
+        if self.controller.kind == ControllerKind::Decomposed {
+            let k = self.controller.gain_k.unwrap_or([1.0; 3]);
+            gains.push(("controller.gain_k", k.iter().copied().fold(0.0, f64::max)));
+        }
+        for (name, k) in gains {
+            if k * dt >= limit {
+                return Err(Error::param(
+                    name,
+                    format!(
+                        "{k} 1/s × simulation.dt = {dt} s = {:.4} is beyond the {integrator} stability limit {limit} \
+                         (the error would grow each step): lower the gain or dt",
+                        k * dt
+                    ),
+                ));
+            }
+        }
+        let mut warnings = Vec::new();
+        let names = self.robot.q_names();
+        let ao = self.robot.arm_offset();
+        for (i, j) in self.robot.arm().joints().iter().enumerate() {
+            let q = self.q0[ao + i];
+            if q < j.limits.min || q > j.limits.max {
+                warnings.push(format!(
+                    "initial.q: {} = {q} is outside its joint limits [{}, {}]",
+                    names[ao + i],
+                    j.limits.min,
+                    j.limits.max
+                ));
+            }
+        }
+        let so = self.robot.steering_offset();
+        let l = self.robot.platform().limits();
+        for i in 0..self.robot.platform().steerability() {
+            let q = self.q0[so + i];
+            if q < l.steering_min[i] || q > l.steering_max[i] {
+                warnings.push(format!(
+                    "initial.q: {} = {q} is outside its steering limits [{}, {}]",
+                    names[so + i],
+                    l.steering_min[i],
+                    l.steering_max[i]
+                ));
+            }
+        }
+        Ok(warnings)
+    }
+
     /// Loads and validates a scenario file.
     pub fn from_file(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
         let (text, dir, stem) = crate::error::read_text_file(path)?;
         Self::from_toml_str(&text, &dir, path, &stem)
+    }
+
+    fn parse(text: &str, dir: &Path, display: &Path, default_name: &str, builtin: bool) -> Result<Self> {
+        Self::parse_inner(text, dir, display, default_name, builtin).map_err(|e| e.in_file(display))
     }
 
     /// Loads a built-in scenario by name (see [`BUILTIN_SCENARIOS`]).
@@ -707,16 +1192,22 @@ impl Scenario {
         })?;
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("problems");
         let dir = if dir.exists() { dir } else { PathBuf::from(".") };
-        Self::from_toml_str(text, &dir, Path::new(&format!("<builtin:{name}>")), name)
+        Self::parse(text, &dir, Path::new(&format!("<builtin:{name}>")), name, true)
     }
 
-    /// Parses a scenario held in memory; `dir` resolves relative paths.
+    /// Parses a scenario held in memory; `dir` resolves relative paths,
+    /// `display` names the file in messages.
     pub fn from_toml_str(text: &str, dir: &Path, display: &Path, default_name: &str) -> Result<Self> {
+        Self::parse(text, dir, display, default_name, false)
+    }
+
+    fn parse_inner(text: &str, dir: &Path, display: &Path, default_name: &str, builtin: bool) -> Result<Self> {
         let file: ScenarioFile = toml::from_str(text).map_err(|e| Error::Parse {
             path: display.to_path_buf(),
             message: e.to_string(),
         })?;
-        let robot = load_robot_value(&file.robot, dir)?;
+        let robot = load_robot_value(&file.robot, dir, builtin)?;
+        check_file(&file, &robot)?;
         robot.check_q(&file.initial.q).map_err(|e| match e {
             Error::DimensionMismatch { expected, got, .. } => Error::DimensionMismatch {
                 what: format!("initial.q (layout: {})", robot.q_names().join(", ")),
@@ -726,6 +1217,9 @@ impl Scenario {
             other => other,
         })?;
         let gains = file.task.gain.values();
+        if let Some(ko) = file.task.orientation_gain {
+            positive("task.orientation_gain", ko, None)?;
+        }
         let ko = file
             .task
             .orientation_gain
@@ -849,7 +1343,10 @@ impl Scenario {
             criteria,
             simulation,
             obstacles,
+            warnings: Vec::new(),
         };
+        let mut scenario = scenario;
+        scenario.warnings = scenario.check_consistency()?;
         // Build once so that every controller-level error surfaces at load time.
         scenario.controller()?;
         Ok(scenario)
@@ -860,25 +1357,8 @@ impl Scenario {
         match self.controller.kind {
             ControllerKind::Pinv => {
                 let c = &self.controller;
-                let qp_only = [
-                    ("task", c.task.is_some()),
-                    ("slack_weight", c.slack_weight.is_some()),
-                    ("weights", c.weights.is_some()),
-                    ("velocity_max", c.velocity_max.is_some()),
-                    ("velocity_min", c.velocity_min.is_some()),
-                    ("wheel_speed_max", c.wheel_speed_max.is_some()),
-                    ("acceleration_max", c.acceleration_max.is_some()),
-                    ("joint_limits", c.joint_limits.is_some()),
-                    ("obstacle_dampers", c.obstacle_dampers.is_some()),
-                    ("solver", c.solver.is_some()),
-                ];
-                if let Some((name, _)) = qp_only.iter().find(|(_, set)| *set) {
-                    return Err(Error::param(
-                        format!("controller.{name}"),
-                        "applies only to kind = \"qp\"",
-                    ));
-                }
-                let pseudo_inverse = match c.pseudo_inverse {
+                check_controller_keys(c)?;
+                let pseudo_inverse = match c.pseudo_inverse.unwrap_or_default() {
                     PinvKind::Exact => PseudoInverse::Exact,
                     PinvKind::Damped => PseudoInverse::Damped {
                         mu: c.damping.ok_or_else(|| {
@@ -898,7 +1378,9 @@ impl Scenario {
                     self.obstacles.clone(),
                     PinvSettings {
                         pseudo_inverse,
-                        null_space_norm_max: c.null_space_norm_max.unwrap_or(f64::INFINITY),
+                        null_space_norm_max: c
+                            .null_space_norm_max
+                            .unwrap_or(PinvSettings::default().null_space_norm_max),
                     },
                 )?))
             }
@@ -942,7 +1424,10 @@ impl Scenario {
         let heading = match &c.heading {
             None | Some(HeadingSpec::Tangent {}) => HeadingLaw::Tangent,
             Some(HeadingSpec::Constant { angle }) => HeadingLaw::Constant(*angle),
-            Some(HeadingSpec::Facing { point }) => HeadingLaw::Facing { point: *point },
+            Some(HeadingSpec::Facing { point, min_distance }) => HeadingLaw::Facing {
+                point: *point,
+                min_distance: min_distance.unwrap_or(HeadingLaw::FACING_MIN_DISTANCE),
+            },
         };
         let ao = self.robot.arm_offset();
         DecomposedController::new(
@@ -1062,7 +1547,7 @@ impl Scenario {
     /// QP-only settings are ignored).
     pub fn pinv_controller(&self) -> Result<PinvController> {
         let c = &self.controller;
-        let pseudo_inverse = match c.pseudo_inverse {
+        let pseudo_inverse = match c.pseudo_inverse.unwrap_or_default() {
             PinvKind::Exact => PseudoInverse::Exact,
             PinvKind::Damped => PseudoInverse::Damped {
                 mu: c.damping.unwrap_or(crate::control::pinv_fallback_mu()),
@@ -1080,7 +1565,9 @@ impl Scenario {
             self.obstacles.clone(),
             PinvSettings {
                 pseudo_inverse,
-                null_space_norm_max: c.null_space_norm_max.unwrap_or(f64::INFINITY),
+                null_space_norm_max: c
+                    .null_space_norm_max
+                    .unwrap_or(PinvSettings::default().null_space_norm_max),
             },
         )
     }

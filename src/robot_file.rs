@@ -31,7 +31,7 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use crate::error::{Error, Result};
+use crate::error::{Error, MAX_LENGTH, Result, finite, finite_all, length, length_all, positive};
 use crate::math::{Transform, transform_from_xyz_rpy};
 use crate::model::{
     JointKind, JointLimits, MdhRow, MobileManipulator, Platform, PlatformGeometry, PlatformLimits, SerialArm,
@@ -117,17 +117,16 @@ impl CollisionSpec {
         use crate::model::{CollisionGeometry, PlatformShape};
         use nalgebra::Vector3;
         let mut g = CollisionGeometry::default_for(n, mobile);
-        let pos = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(v)
-            } else {
-                Err(Error::param(name, format!("must be positive, got {v}")))
-            }
+        let pos = |name: &str, v: f64| positive(name, v, Some(MAX_LENGTH));
+        let centre = |c: &Option<[f64; 3]>| match c {
+            Some(c) => length_all("collision.platform.center", c),
+            None => Ok(()),
         };
         match &self.platform {
             None => {}
             Some(PlatformShapeSpec::None {}) => g.platform = None,
             Some(PlatformShapeSpec::Cylinder { radius, height, center }) => {
+                centre(center)?;
                 let (r, h) = (
                     pos("collision.platform.radius", *radius)?,
                     pos("collision.platform.height", *height)?,
@@ -139,6 +138,7 @@ impl CollisionSpec {
                 });
             }
             Some(PlatformShapeSpec::Box { half_extents, center }) => {
+                centre(center)?;
                 for (i, v) in half_extents.iter().enumerate() {
                     pos(&format!("collision.platform.half_extents[{i}]"), *v)?;
                 }
@@ -151,9 +151,23 @@ impl CollisionSpec {
             }
         }
         if let Some(r) = self.link_radius {
+            if !(r.is_finite() && (0.0..=MAX_LENGTH).contains(&r)) {
+                return Err(Error::param(
+                    "collision.link_radius",
+                    format!("must be in [0, {MAX_LENGTH}] m, got {r}"),
+                ));
+            }
             g.link_radii = vec![r; n + 1];
         }
         if let Some(r) = &self.link_radii {
+            for (i, v) in r.iter().enumerate() {
+                if !(v.is_finite() && (0.0..=MAX_LENGTH).contains(v)) {
+                    return Err(Error::param(
+                        format!("collision.link_radii[{i}]"),
+                        format!("must be in [0, {MAX_LENGTH}] m, got {v}"),
+                    ));
+                }
+            }
             g.link_radii = r.clone();
         }
         g.self_pairs = self
@@ -181,14 +195,8 @@ pub struct PoseSpec {
 impl PoseSpec {
     /// The transform, after checking that every number is finite.
     pub fn transform(&self, what: &str) -> Result<Transform> {
-        for (i, v) in self.xyz.iter().chain(&self.rpy).enumerate() {
-            if !v.is_finite() {
-                return Err(Error::param(
-                    what,
-                    format!("component {i} of xyz/rpy is not finite ({v})"),
-                ));
-            }
-        }
+        length_all(&format!("{what}.xyz"), &self.xyz)?;
+        finite_all(&format!("{what}.rpy"), &self.rpy)?;
         Ok(transform_from_xyz_rpy(self.xyz, self.rpy))
     }
 }
@@ -326,9 +334,40 @@ pub struct ArmSpec {
     pub tool: Option<PoseSpec>,
 }
 
-fn limits_from(spec: Option<&LimitsSpec>, dm: usize, ds: usize) -> PlatformLimits {
+fn limits_from(spec: Option<&LimitsSpec>, dm: usize, ds: usize) -> Result<PlatformLimits> {
     let mut l = PlatformLimits::unlimited(dm, ds);
-    let Some(s) = spec else { return l };
+    let Some(s) = spec else { return Ok(l) };
+    // Lengths and NaN first, so that the message names the key as written.
+    for (name, v, n) in [
+        ("velocity_max", &s.velocity_max, dm),
+        ("velocity_min", &s.velocity_min, dm),
+        ("steering_min", &s.steering_min, ds),
+        ("steering_max", &s.steering_max, ds),
+        ("steering_rate_max", &s.steering_rate_max, ds),
+    ] {
+        let Some(v) = v else { continue };
+        if v.len() != n {
+            return Err(Error::DimensionMismatch {
+                what: format!("platform.limits.{name}"),
+                expected: n,
+                got: v.len(),
+            });
+        }
+        if let Some(i) = v.iter().position(|x| x.is_nan()) {
+            return Err(Error::param(format!("platform.limits.{name}[{i}]"), "is NaN"));
+        }
+    }
+    if let Some(v) = &s.velocity_max
+        && let Some(i) = v.iter().position(|x| *x <= 0.0)
+    {
+        return Err(Error::param(
+            format!("platform.limits.velocity_max[{i}]"),
+            format!("must be positive, got {}", v[i]),
+        ));
+    }
+    if let Some(w) = s.wheel_speed_max {
+        positive("platform.limits.wheel_speed_max", w, None)?;
+    }
     if let Some(v) = &s.velocity_max {
         l.velocity_max = v.clone();
         l.velocity_min = v.iter().map(|x| -x).collect();
@@ -348,7 +387,7 @@ fn limits_from(spec: Option<&LimitsSpec>, dm: usize, ds: usize) -> PlatformLimit
     if let Some(v) = &s.steering_rate_max {
         l.steering_rate_max = v.clone();
     }
-    l
+    Ok(l)
 }
 
 impl PlatformSpec {
@@ -422,8 +461,45 @@ impl PlatformSpec {
                 limits.as_ref(),
             ),
         };
+        let dims: &[(&str, f64)] = match &geometry {
+            PlatformGeometry::Fixed => &[],
+            PlatformGeometry::ThreeOmniwheels {
+                wheel_radius,
+                wheel_distance,
+            } => &[("wheel_radius", *wheel_radius), ("wheel_distance", *wheel_distance)],
+            PlatformGeometry::Mecanum {
+                wheel_radius,
+                half_length,
+                half_width,
+            } => &[
+                ("wheel_radius", *wheel_radius),
+                ("half_length", *half_length),
+                ("half_width", *half_width),
+            ],
+            PlatformGeometry::Unicycle {
+                wheel_radius,
+                half_track,
+            } => &[("wheel_radius", *wheel_radius), ("half_track", *half_track)],
+            PlatformGeometry::SteeredCentred { wheel_radius } => &[("wheel_radius", *wheel_radius)],
+            PlatformGeometry::CarLike {
+                wheel_radius,
+                half_track,
+                wheelbase,
+            } => &[
+                ("wheel_radius", *wheel_radius),
+                ("half_track", *half_track),
+                ("wheelbase", *wheelbase),
+            ],
+            PlatformGeometry::DoubleSteered {
+                wheel_radius,
+                half_wheelbase,
+            } => &[("wheel_radius", *wheel_radius), ("half_wheelbase", *half_wheelbase)],
+        };
+        for (name, v) in dims {
+            positive(&format!("platform.{name}"), *v, Some(MAX_LENGTH))?;
+        }
         let p = Platform::new(geometry)?;
-        let l = limits_from(limits, p.mobility(), p.steerability());
+        let l = limits_from(limits, p.mobility(), p.steerability())?;
         p.with_limits(l)
     }
 }
@@ -456,6 +532,28 @@ impl ArmSpec {
                                 ));
                             }
                         };
+                        let f = |name: &str| format!("arm.mdh[{i}].{name}");
+                        finite(&f("alpha"), r.alpha)?;
+                        finite(&f("theta"), r.theta)?;
+                        length(&f("d"), r.d)?;
+                        length(&f("r"), r.r)?;
+                        if let Some(v) = r.q_min {
+                            finite(&f("q_min"), v)?;
+                        }
+                        if let Some(v) = r.q_max {
+                            finite(&f("q_max"), v)?;
+                        }
+                        if let (Some(lo), Some(hi)) = (r.q_min, r.q_max)
+                            && lo >= hi
+                        {
+                            return Err(Error::param(
+                                format!("arm.mdh[{i}].q_min/q_max"),
+                                format!("need q_min < q_max, got [{lo}, {hi}]"),
+                            ));
+                        }
+                        if let Some(v) = r.qd_max {
+                            positive(&f("qd_max"), v, None)?;
+                        }
                         Ok(MdhRow {
                             kind,
                             alpha: r.alpha,
@@ -494,7 +592,7 @@ impl MobileManipulator {
     pub fn from_file(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
         let (text, dir, stem) = crate::error::read_text_file(path)?;
-        Self::from_toml_str_named(&text, &dir, path, &stem)
+        Self::from_toml_str_named(&text, &dir, path, &stem).map_err(|e| e.in_file(path))
     }
 
     /// Parses a robot file held in memory; `base_dir` resolves URDF paths.
@@ -541,14 +639,22 @@ pub const BUILTIN_ROBOTS: &[(&str, &str)] = &[
     ("car_panda", include_str!("../problems/robots/car_panda.toml")),
 ];
 
-/// Loads a robot from a file path, or, when no such file exists, from the
-/// built-in robot of that name (see [`BUILTIN_ROBOTS`]).
+/// Loads a robot: `path_or_name` is a file path when it has a folder part
+/// or an extension (`robots/pmm2r.toml`, `my.toml`), and the name of a
+/// built-in robot (see [`BUILTIN_ROBOTS`]) otherwise. A path that does not
+/// exist is an error, never a built-in robot of the same stem.
 pub fn load_robot(path_or_name: &str) -> Result<MobileManipulator> {
     let path = Path::new(path_or_name);
-    if path.exists() {
+    let is_path = path.components().count() > 1 || path.extension().is_some();
+    if is_path || (path.is_file() && !BUILTIN_ROBOTS.iter().any(|(n, _)| *n == path_or_name)) {
         return MobileManipulator::from_file(path);
     }
-    if let Some((name, text)) = BUILTIN_ROBOTS.iter().find(|(n, _)| *n == path_or_name) {
+    load_robot_builtin(path_or_name)
+}
+
+/// Loads a built-in robot by name; the error lists the built-ins.
+pub fn load_robot_builtin(name: &str) -> Result<MobileManipulator> {
+    if let Some((name, text)) = BUILTIN_ROBOTS.iter().find(|(n, _)| *n == name) {
         return MobileManipulator::from_toml_str_named(
             text,
             Path::new("."),
@@ -556,14 +662,11 @@ pub fn load_robot(path_or_name: &str) -> Result<MobileManipulator> {
             name,
         );
     }
-    Err(Error::Io {
-        path: path.to_path_buf(),
-        source: std::io::Error::new(
-            std::io::ErrorKind::NotFound,
-            format!(
-                "no such file, and not a built-in robot (built-ins: {})",
-                BUILTIN_ROBOTS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
-            ),
+    Err(Error::param(
+        "robot",
+        format!(
+            "'{name}' is not a built-in robot (built-ins: {}; a robot file is given by its path, e.g. robots/{name}.toml)",
+            BUILTIN_ROBOTS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
         ),
-    })
+    ))
 }

@@ -84,6 +84,16 @@ impl Task {
             .fold(f64::INFINITY, f64::min)
     }
 
+    /// Largest position gain, 1/s.
+    pub fn max_gain(&self) -> f64 {
+        self.position_gain.iter().copied().fold(0.0, f64::max)
+    }
+
+    /// k_o, the gain of the orientation rows, 1/s.
+    pub fn orientation_gain(&self) -> f64 {
+        self.orientation_gain
+    }
+
     /// The current task location ξ (world): position rows, then orientation as
     /// a rotation vector `log(R_E)` (pose) or the angle φ_E (planar).
     pub fn location(&self, kin: &Kinematics, out: &mut [f64]) {

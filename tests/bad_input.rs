@@ -86,9 +86,10 @@ fn link_name_that_does_not_exist_lists_the_links() {
         .unwrap()
         .replace("panda_hand_tcp", "panda_gripper");
     let err = load_str(&text).unwrap_err();
-    let Error::FrameNotFound { name, available } = &err else {
+    let Error::FrameNotFound { name, available } = err.root() else {
         panic!("{err}")
     };
+    assert!(err.to_string().contains("frankie.urdf"), "names the URDF file: {err}");
     assert_eq!(name, "panda_gripper");
     assert!(available.iter().any(|l| l == "panda_hand_tcp") && available.len() > 10);
     assert!(err.to_string().contains("panda_link7"), "{err}");

@@ -222,7 +222,15 @@ fn a_run_that_goes_non_finite_stops_and_keeps_its_log() {
 fn an_overflowing_law_falls_back_to_a_safe_stop() {
     // A gain of 1e300 makes b overflow after one step: the pseudo-inverse
     // controller then commands u = 0 with status safe_stop instead of NaN.
-    let s = load(&g0_text().replace("gain = 2.0", "gain = 1e300")).unwrap();
+    // Such a gain is refused in a file (gain × dt beyond the stability
+    // limit); the library still accepts it.
+    let err = load(&g0_text().replace("gain = 2.0", "gain = 1e300")).unwrap_err();
+    assert!(
+        err.to_string().contains("task.gain") && err.to_string().contains("stability"),
+        "{err}"
+    );
+    let mut s = load(&g0_text()).unwrap();
+    s.task = tandem::task::Task::new(s.task.rows(), &[1e300], 1e300).unwrap();
     let mut c = s.controller().unwrap();
     let mut m = s.monitor().unwrap();
     let mut settings = s.simulation;

@@ -33,10 +33,34 @@ pub enum HeadingLaw {
     Tangent,
     /// Towards a point of the plane, `θ_r = atan2(c − p*)` (the EE reference
     /// stands in for the platform position); θ̇_r by central differences.
+    /// The heading is undefined where p* reaches c, and its rate grows like
+    /// ‖ṗ*‖/‖c − p*‖ near it: while the EE reference is closer than
+    /// `min_distance` to c, the cycle is a safe stop (u = 0, status
+    /// `safe_stop`), so the command stays bounded by the rate at that radius.
     Facing {
         /// The point c, m.
         point: [f64; 2],
+        /// Radius of the excluded disc around c (> 0), m.
+        min_distance: f64,
     },
+}
+
+impl HeadingLaw {
+    /// Default radius of the disc around a `Facing` point where the heading
+    /// is undefined, m.
+    pub const FACING_MIN_DISTANCE: f64 = 0.1;
+
+    /// Whether the heading is defined for the EE reference position `p`
+    /// (false inside the excluded disc of a `Facing` law).
+    pub fn defined_at(&self, p: &Vector3<f64>) -> bool {
+        match self {
+            HeadingLaw::Facing { point, min_distance } => {
+                let d = Vector2::new(point[0] - p.x, point[1] - p.y).norm();
+                d >= *min_distance
+            }
+            _ => true,
+        }
+    }
 }
 
 /// Plans the platform reference from the EE reference (SPEC §8.1).
@@ -60,7 +84,7 @@ impl PlatformPlanner {
                     s.velocity.y.atan2(s.velocity.x)
                 }
             }
-            HeadingLaw::Facing { point } => (point[1] - s.position.y).atan2(point[0] - s.position.x),
+            HeadingLaw::Facing { point, .. } => (point[1] - s.position.y).atan2(point[0] - s.position.x),
         }
     }
 
@@ -152,6 +176,20 @@ impl DecomposedController {
         if !(settings.centring_gain.is_finite() && settings.centring_gain >= 0.0) {
             return Err(Error::param("controller.centring_gain", "must be ≥ 0"));
         }
+        match settings.heading {
+            HeadingLaw::Constant(a) if !a.is_finite() => {
+                return Err(Error::param("controller.heading.angle", "must be finite"));
+            }
+            HeadingLaw::Facing { point, min_distance } => {
+                if point.iter().any(|v| !v.is_finite()) {
+                    return Err(Error::param("controller.heading.point", "must be finite"));
+                }
+                if !(min_distance.is_finite() && min_distance > 0.0) {
+                    return Err(Error::param("controller.heading.min_distance", "must be > 0"));
+                }
+            }
+            _ => {}
+        }
         if !settings.alpha0.is_finite() {
             return Err(Error::param("controller.alpha0", "must be finite"));
         }
@@ -203,6 +241,15 @@ impl DecomposedController {
 
     fn cycle(&mut self, q: &[f64], t: f64) -> Result<()> {
         let p = self.tr.evaluate(q, t)?;
+        let sample = self.tr.reference.sample(t);
+        if !self.planner.heading.defined_at(&sample.position) {
+            self.cmd.u.iter_mut().for_each(|v| *v = 0.0);
+            self.cmd.state_rate[0] = 0.0;
+            self.cmd.status = ControlStatus::SafeStop;
+            self.cmd.diagnostics = self.tr.diagnostics(p);
+            self.cmd.diagnostics.reference_lateral_velocity = None;
+            return Ok(());
+        }
         let (g_r, gd) = self.planner.sample(&self.tr.reference, t);
         self.g_r = g_r;
         let (s, c) = g_r.z.sin_cos();

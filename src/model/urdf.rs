@@ -24,7 +24,7 @@ impl SerialArm {
             path: path.to_path_buf(),
             source,
         })?;
-        Self::from_urdf_str_named(&text, path, base_link, ee_link, tool)
+        Self::from_urdf_str_named(&text, path, base_link, ee_link, tool).map_err(|e| e.in_file(path))
     }
 
     /// Parses a URDF document held in memory and extracts `base_link → ee_link`.
@@ -37,11 +37,33 @@ impl SerialArm {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
-        from_urdf_robot(&robot, base_link, ee_link, tool)
+        from_urdf_robot(&robot, path, base_link, ee_link, tool)
     }
 }
 
-fn from_urdf_robot(robot: &urdf_rs::Robot, base_link: &str, ee_link: &str, tool: Transform) -> Result<SerialArm> {
+fn from_urdf_robot(
+    robot: &urdf_rs::Robot,
+    file: &Path,
+    base_link: &str,
+    ee_link: &str,
+    tool: Transform,
+) -> Result<SerialArm> {
+    let urdf_err = |message: String| Error::Urdf {
+        path: file.to_path_buf(),
+        message,
+    };
+    let mut seen = std::collections::HashSet::new();
+    for j in &robot.joints {
+        if !seen.insert(j.name.as_str()) {
+            return Err(urdf_err(format!("duplicate joint name '{}'", j.name)));
+        }
+    }
+    let mut seen = std::collections::HashSet::new();
+    for l in &robot.links {
+        if !seen.insert(l.name.as_str()) {
+            return Err(urdf_err(format!("duplicate link name '{}'", l.name)));
+        }
+    }
     let available = || robot.links.iter().map(|l| l.name.clone()).collect::<Vec<_>>();
     for name in [base_link, ee_link] {
         if !robot.links.iter().any(|l| l.name == name) {
@@ -55,10 +77,10 @@ fn from_urdf_robot(robot: &urdf_rs::Robot, base_link: &str, ee_link: &str, tool:
     let mut parent_joint: HashMap<&str, &urdf_rs::Joint> = HashMap::new();
     for j in &robot.joints {
         if parent_joint.insert(j.child.link.as_str(), j).is_some() {
-            return Err(Error::Urdf {
-                path: "<urdf>".into(),
-                message: format!("link '{}' is the child of more than one joint", j.child.link),
-            });
+            return Err(urdf_err(format!(
+                "link '{}' is the child of more than one joint",
+                j.child.link
+            )));
         }
     }
     // Walk up from the EE to the base.
@@ -95,7 +117,23 @@ fn from_urdf_robot(robot: &urdf_rs::Robot, base_link: &str, ee_link: &str, tool:
     // Fixed transform accumulated since the last movable joint's frame.
     let mut pending = Transform::identity();
     for j in path {
-        let origin = transform_from_xyz_rpy(j.origin.xyz.0, j.origin.rpy.0);
+        let (xyz, rpy) = (j.origin.xyz.0, j.origin.rpy.0);
+        if xyz.iter().any(|v| !v.is_finite() || v.abs() > crate::error::MAX_LENGTH)
+            || rpy.iter().any(|v| !v.is_finite())
+        {
+            return Err(urdf_err(format!(
+                "joint '{}': <origin xyz=\"{} {} {}\" rpy=\"{} {} {}\"> must be finite (|xyz| ≤ {} m)",
+                j.name,
+                xyz[0],
+                xyz[1],
+                xyz[2],
+                rpy[0],
+                rpy[1],
+                rpy[2],
+                crate::error::MAX_LENGTH
+            )));
+        }
+        let origin = transform_from_xyz_rpy(xyz, rpy);
         let kind = match j.joint_type {
             urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => Some(JointKind::Revolute),
             urdf_rs::JointType::Prismatic => Some(JointKind::Prismatic),
@@ -131,6 +169,28 @@ fn from_urdf_robot(robot: &urdf_rs::Robot, base_link: &str, ee_link: &str, tool:
         }
         let continuous = j.joint_type == urdf_rs::JointType::Continuous;
         let lim = &j.limit;
+        // urdf-rs fills a missing <limit> with zeros; the URDF specification
+        // requires it on revolute and prismatic joints.
+        if !continuous && *lim == urdf_rs::JointLimit::default() {
+            return Err(urdf_err(format!(
+                "joint '{}' ({}) has no <limit> (or an all-zero one); revolute and prismatic joints need \
+                 <limit lower upper effort velocity>",
+                j.name,
+                format!("{:?}", j.joint_type).to_lowercase()
+            )));
+        }
+        if lim.velocity.is_nan() || lim.velocity < 0.0 {
+            return Err(urdf_err(format!(
+                "joint '{}': <limit velocity=\"{}\"> must be ≥ 0",
+                j.name, lim.velocity
+            )));
+        }
+        if !continuous && (lim.lower.is_nan() || lim.upper.is_nan() || lim.lower >= lim.upper) {
+            return Err(urdf_err(format!(
+                "joint '{}': <limit lower=\"{}\" upper=\"{}\"> needs lower < upper",
+                j.name, lim.lower, lim.upper
+            )));
+        }
         let velocity = if lim.velocity > 0.0 {
             lim.velocity
         } else {
