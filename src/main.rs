@@ -50,12 +50,18 @@ enum Command {
     Run {
         /// Scenario file (TOML), or the name of a built-in scenario (blackboard).
         problem: String,
-        /// Output folder (default: out/<scenario name>).
+        /// Output folder (default: out/<scenario name>, the name made safe:
+        /// characters other than letters, digits, '-', '_' and '.' become '_').
         #[arg(long)]
         out: Option<std::path::PathBuf>,
         /// Do not draw the progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Use an output folder that is not empty: its trajectory.csv,
+        /// summary.json, topview.svg and timeplots.svg are removed first
+        /// (without --force such a folder is refused).
+        #[arg(long)]
+        force: bool,
     },
     /// Print a robot's platform class (δ_m, δ_s), dimensions, joints with
     /// limits and EE link.
@@ -87,9 +93,13 @@ enum Command {
         /// (kind = "qp") or the pseudo-inverse settings (kind = "pinv"); the
         /// other controller uses its defaults on the same task and criteria.
         problem: String,
-        /// Output folder (default: out/<scenario name>-compare).
+        /// Output folder (default: out/<scenario name>-compare, the name made safe).
         #[arg(long)]
         out: Option<std::path::PathBuf>,
+        /// Use an output folder that is not empty: its pinv/, qp/ and
+        /// comparison.* are removed first (without --force it is refused).
+        #[arg(long)]
+        force: bool,
     },
     /// Time the control cycles of the pseudo-inverse law, the QP, and the QP
     /// with Clarabel forced every cycle, on the same seeded states,
@@ -125,16 +135,23 @@ fn main() -> ExitCode {
         None => {
             println!("tandem: no subcommand given; running the built-in default scenario 'blackboard'.");
             println!("(run `tandem --help` for the commands)\n");
+            // The quick-start run rewrites its own folder each time.
             run(
                 "blackboard",
                 Some(std::path::Path::new("out").join("blackboard")),
                 false,
+                true,
             )
         }
-        Some(Command::Run { problem, out, quiet }) => run(&problem, out, quiet),
+        Some(Command::Run {
+            problem,
+            out,
+            quiet,
+            force,
+        }) => run(&problem, out, quiet, force),
         Some(Command::Inspect { robot }) => inspect(&robot),
         Some(Command::Kinematics { robot, q }) => kinematics(&robot, &q),
-        Some(Command::Compare { problem, out }) => compare(&problem, out),
+        Some(Command::Compare { problem, out, force }) => compare(&problem, out, force),
         Some(Command::Bench {
             states,
             robot,
@@ -162,13 +179,22 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(problem: &str, out: Option<std::path::PathBuf>, quiet: bool) -> Result<(), Box<dyn std::error::Error>> {
+fn run(
+    problem: &str,
+    out: Option<std::path::PathBuf>,
+    quiet: bool,
+    force: bool,
+) -> Result<(), Box<dyn std::error::Error>> {
     let scenario = if std::path::Path::new(problem).exists() {
         tandem::problem::Scenario::from_file(problem)?
     } else {
         tandem::problem::Scenario::builtin(problem).map_err(|e| format!("{problem}: no such file, and {e}"))?
     };
-    let dir = out.unwrap_or_else(|| std::path::Path::new("out").join(&scenario.name));
+    for w in &scenario.warnings {
+        eprintln!("warning: {w}");
+    }
+    let dir = out.unwrap_or_else(|| tandem::report::default_out_dir(&scenario.name, ""));
+    tandem::report::prepare_out_dir(&dir, tandem::report::RUN_FILES, force)?;
     let report = tandem::report::run_to_dir(&scenario, &dir, !quiet)?;
     let s = &report.summary;
     println!(
@@ -199,7 +225,12 @@ fn run(problem: &str, out: Option<std::path::PathBuf>, quiet: bool) -> Result<()
         dir.display()
     );
     if let Some(e) = &report.outcome.error {
-        return Err(format!("the run stopped early at t = {:.3} s: {e}", s.time_reached).into());
+        return Err(format!(
+            "the run failed at step {} (t = {:.3} s): {e}",
+            s.error_step.unwrap_or(s.steps),
+            s.error_time.unwrap_or(s.time_reached)
+        )
+        .into());
     }
     Ok(())
 }
@@ -303,15 +334,24 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
     Ok(())
 }
 
-fn compare(problem: &str, out: Option<std::path::PathBuf>) -> Result<(), Box<dyn std::error::Error>> {
+fn compare(problem: &str, out: Option<std::path::PathBuf>, force: bool) -> Result<(), Box<dyn std::error::Error>> {
     let scenario = tandem::problem::Scenario::from_file(problem)?;
-    let dir = out.unwrap_or_else(|| std::path::Path::new("out").join(format!("{}-compare", scenario.name)));
+    for w in &scenario.warnings {
+        eprintln!("warning: {w}");
+    }
+    let dir = out.unwrap_or_else(|| tandem::report::default_out_dir(&scenario.name, "-compare"));
+    tandem::report::prepare_out_dir(&dir, tandem::report::COMPARE_FILES, force)?;
     let report = tandem::report::compare_to_dir(&scenario, &dir)?;
     print!("{}", report.table);
     println!(
         "wrote {}/{{pinv/, qp/, comparison.md, comparison.json, comparison.svg}}",
         dir.display()
     );
+    let failed = report.failed();
+    if !failed.is_empty() {
+        let what: Vec<String> = failed.iter().map(|(side, e)| format!("{side}: {e}")).collect();
+        return Err(format!("the comparison is incomplete; {}", what.join("; ")).into());
+    }
     Ok(())
 }
 
@@ -423,10 +463,10 @@ fn kinematics(robot: &str, q_text: &[String]) -> Result<(), Box<dyn std::error::
     let q = q_text
         .iter()
         .enumerate()
-        .map(|(i, t)| {
-            t.trim()
-                .parse::<f64>()
-                .map_err(|_| format!("--q: component {i} ('{t}') is not a number"))
+        .map(|(i, t)| match t.trim().parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            Ok(_) => Err(format!("--q: component {i} ('{t}') is not finite")),
+            Err(_) => Err(format!("--q: component {i} ('{t}') is not a number")),
         })
         .collect::<Result<Vec<f64>, _>>()?;
     if q.len() != r.nq() {

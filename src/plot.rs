@@ -313,7 +313,7 @@ fn hull(p: &[(f64, f64)]) -> Vec<(f64, f64)> {
 }
 
 fn write(path: &Path, svg: String) -> Result<()> {
-    std::fs::write(path, svg).map_err(|source| Error::Io {
+    std::fs::write(path, svg).map_err(|source| Error::Write {
         path: path.to_path_buf(),
         source,
     })

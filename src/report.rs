@@ -12,17 +12,142 @@
 
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use crate::control::Controller;
 use crate::error::{Error, Result};
 use crate::problem::Scenario;
-use crate::sim::{LogRow, SimOutcome, Summary, simulate};
+use crate::sim::{LogRow, SimOutcome, Summary, SummaryAccumulator, simulate_streaming};
 
-fn io_err(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
-    move |source| Error::Io {
+fn write_err(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
+    move |source| Error::Write {
         path: path.to_path_buf(),
         source,
+    }
+}
+
+/// The files that [`run_to_dir`] writes into its folder.
+pub const RUN_FILES: &[&str] = &["trajectory.csv", "summary.json", "topview.svg", "timeplots.svg"];
+
+/// The files and folders that [`compare_to_dir`] writes into its folder.
+pub const COMPARE_FILES: &[&str] = &["pinv", "qp", "comparison.md", "comparison.json", "comparison.svg"];
+
+/// A scenario name made safe as one folder name: letters, digits, `-`, `_`
+/// and `.` are kept, every other character (path separators included)
+/// becomes `_`, leading dots are dropped; an empty result is `scenario`.
+/// `"../x"` → `"_x"`, `"/tmp/x"` → `"_tmp_x"`.
+pub fn sanitize_name(name: &str) -> String {
+    let s: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let s = s.trim_start_matches('.');
+    if s.is_empty() { "scenario".into() } else { s.into() }
+}
+
+/// The default output folder of a scenario: `out/<sanitised name><suffix>`.
+pub fn default_out_dir(name: &str, suffix: &str) -> PathBuf {
+    Path::new("out").join(format!("{}{suffix}", sanitize_name(name)))
+}
+
+/// Makes `dir` ready for a run that writes `files` into it: creates it if
+/// needed; refuses a folder that exists and is not empty unless `force`,
+/// in which case the entries named in `files` are removed first (other
+/// files are left alone).
+pub fn prepare_out_dir(dir: &Path, files: &[&str], force: bool) -> Result<()> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(Error::Write {
+            path: dir.to_path_buf(),
+            source: std::io::Error::new(std::io::ErrorKind::AlreadyExists, "exists and is not a folder"),
+        });
+    }
+    let non_empty = std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some());
+    if non_empty && !force {
+        return Err(Error::Write {
+            path: dir.to_path_buf(),
+            source: std::io::Error::new(
+                std::io::ErrorKind::AlreadyExists,
+                "the output folder exists and is not empty (use --force to replace its files, or --out DIR)",
+            ),
+        });
+    }
+    if non_empty {
+        for f in files {
+            let p = dir.join(f);
+            let r = if p.is_dir() {
+                std::fs::remove_dir_all(&p)
+            } else if p.exists() {
+                std::fs::remove_file(&p)
+            } else {
+                Ok(())
+            };
+            r.map_err(write_err(&p))?;
+        }
+    }
+    std::fs::create_dir_all(dir).map_err(write_err(dir))
+}
+
+/// Keeps at most `2·cap` evenly spaced rows of a run (every k-th, k doubling
+/// as the run grows) and its last row: the figures of a long run are drawn
+/// from a bounded number of points.
+#[derive(Debug)]
+pub struct Decimator {
+    rows: Vec<LogRow>,
+    last: Option<LogRow>,
+    stride: usize,
+    count: usize,
+    cap: usize,
+}
+
+impl Decimator {
+    /// Default number of figure points kept (2000–4000 rows).
+    pub const CAP: usize = 2000;
+
+    /// An empty decimator keeping between `cap` and `2·cap` rows.
+    pub fn new(cap: usize) -> Self {
+        Decimator {
+            rows: Vec::new(),
+            last: None,
+            stride: 1,
+            count: 0,
+            cap: cap.max(1),
+        }
+    }
+
+    /// Offers one row.
+    pub fn push(&mut self, row: &LogRow) {
+        if self.count.is_multiple_of(self.stride) {
+            self.rows.push(row.clone());
+            if self.rows.len() > 2 * self.cap {
+                let mut i = 0;
+                self.rows.retain(|_| {
+                    i += 1;
+                    (i - 1) % 2 == 0
+                });
+                self.stride *= 2;
+            }
+            self.last = None;
+        } else {
+            match &mut self.last {
+                Some(l) => l.clone_from(row),
+                None => self.last = Some(row.clone()),
+            }
+        }
+        self.count += 1;
+    }
+
+    /// The kept rows, in order, ending with the last row offered.
+    pub fn finish(mut self) -> Vec<LogRow> {
+        if let Some(l) = self.last.take() {
+            self.rows.push(l);
+        }
+        self.rows
     }
 }
 
@@ -84,16 +209,22 @@ pub fn csv_line(row: &LogRow) -> String {
 pub struct RunReport {
     /// The summary (also written to `summary.json`).
     pub summary: Summary,
-    /// The simulation outcome (rows and early-stop error).
+    /// The simulation outcome: the early-stop error; `rows` is empty (the
+    /// rows are streamed to `trajectory.csv`, see [`RunReport::figure_rows`]).
     pub outcome: SimOutcome,
+    /// The rows the figures were drawn from (at most 2·[`Decimator::CAP`] + 1,
+    /// evenly spaced, the last row included; every row of a shorter run).
+    pub figure_rows: Vec<LogRow>,
 }
 
 /// Runs a scenario and writes `trajectory.csv`, `summary.json`,
 /// `topview.svg` and `timeplots.svg` into `out_dir` (created if needed).
 /// `progress` draws a progress bar on stderr when stderr is a terminal.
 ///
-/// An early stop (non-finite state, controller error) still writes every
-/// file, with the error in `summary.json`'s `error` field.
+/// Rows are streamed to the CSV and summarised online; the figures are
+/// drawn from a decimated set of rows, so memory does not grow with the run
+/// length. An early stop or a failed run (see [`crate::sim`]) still writes
+/// every file, with the error, its step and its time in `summary.json`.
 pub fn run_to_dir(scenario: &Scenario, out_dir: &Path, progress: bool) -> Result<RunReport> {
     let mut controller = scenario.controller()?;
     run_controller_to_dir(scenario, controller.as_mut(), out_dir, progress)
@@ -107,23 +238,38 @@ pub fn run_controller_to_dir(
     out_dir: &Path,
     progress: bool,
 ) -> Result<RunReport> {
-    std::fs::create_dir_all(out_dir).map_err(io_err(out_dir))?;
+    run_controller_to_dir_with(scenario, controller, out_dir, progress, &mut |_| {})
+}
+
+/// As [`run_controller_to_dir`]; `on_row` also sees every row.
+pub fn run_controller_to_dir_with(
+    scenario: &Scenario,
+    controller: &mut dyn Controller,
+    out_dir: &Path,
+    progress: bool,
+    on_row: &mut dyn FnMut(&LogRow),
+) -> Result<RunReport> {
+    std::fs::create_dir_all(out_dir).map_err(write_err(out_dir))?;
     let mut monitor = scenario.monitor()?;
     let xi_names = monitor.xi_names();
     let csv_path = out_dir.join("trajectory.csv");
-    let mut csv = BufWriter::new(File::create(&csv_path).map_err(io_err(&csv_path))?);
-    writeln!(csv, "{}", csv_header(scenario, &xi_names)).map_err(io_err(&csv_path))?;
+    let mut csv = BufWriter::new(File::create(&csv_path).map_err(write_err(&csv_path))?);
+    writeln!(csv, "{}", csv_header(scenario, &xi_names)).map_err(write_err(&csv_path))?;
     let total = (scenario.simulation.duration / scenario.simulation.dt).round() as usize + 1;
     let show = progress && std::io::stderr().is_terminal();
-    let mut count = 0usize;
     let mut write_error: Option<std::io::Error> = None;
+    let mut acc = SummaryAccumulator::new(monitor.task());
+    let mut figures = Decimator::new(Decimator::CAP);
     let mut sink = |row: &LogRow| {
         if write_error.is_none()
             && let Err(e) = writeln!(csv, "{}", csv_line(row))
         {
             write_error = Some(e);
         }
-        count += 1;
+        acc.push(row);
+        figures.push(row);
+        on_row(row);
+        let count = acc.steps();
         if show && (count.is_multiple_of((total / 100).max(1)) || count == total) {
             let pct = count * 100 / total;
             let bar = "#".repeat(pct / 4);
@@ -133,23 +279,32 @@ pub fn run_controller_to_dir(
             }
         }
     };
-    let outcome = simulate(controller, &mut monitor, &scenario.q0, &scenario.simulation, &mut sink)?;
-    if let Some(e) = write_error {
-        return Err(io_err(&csv_path)(e));
+    let outcome = simulate_streaming(controller, &mut monitor, &scenario.q0, &scenario.simulation, &mut sink)?;
+    if show && acc.steps() < total {
+        eprintln!();
     }
-    csv.flush().map_err(io_err(&csv_path))?;
-    let summary = Summary::from_rows(
+    // The log written so far is kept, also when the run stopped early.
+    let flushed = csv.flush();
+    if let Some(e) = write_error {
+        return Err(write_err(&csv_path)(e));
+    }
+    flushed.map_err(write_err(&csv_path))?;
+    let summary = acc.finish(
         &scenario.name,
         controller.name(),
-        monitor.task(),
-        &outcome.rows,
         outcome.error.as_ref(),
+        scenario.simulation.dt,
     );
     let json_path = out_dir.join("summary.json");
     let text = serde_json::to_string_pretty(&summary).map_err(|e| Error::param("summary", e.to_string()))?;
-    std::fs::write(&json_path, text + "\n").map_err(io_err(&json_path))?;
-    crate::plot::write_figures(scenario, &outcome.rows, out_dir)?;
-    Ok(RunReport { summary, outcome })
+    std::fs::write(&json_path, text + "\n").map_err(write_err(&json_path))?;
+    let figure_rows = figures.finish();
+    crate::plot::write_figures(scenario, &figure_rows, out_dir)?;
+    Ok(RunReport {
+        summary,
+        outcome,
+        figure_rows,
+    })
 }
 
 /// What [`compare_to_dir`] produced.
@@ -163,36 +318,65 @@ pub struct Comparison {
     pub table: String,
 }
 
-/// Steps at which a run violated a limit: distance below `d_s` (or below 0
-/// without obstacle dampers) and joints outside their limits.
-fn violations(rows: &[LogRow], stopping: f64) -> (usize, usize) {
-    let dist = rows
-        .iter()
-        .filter(|r| r.min_distance.is_some_and(|d| d < stopping - 1e-3))
-        .count();
-    let joints = rows
-        .iter()
-        .filter(|r| r.min_joint_margin.is_some_and(|m| m < 0.0))
-        .count();
-    (dist, joints)
+impl Comparison {
+    /// The sides that stopped early or failed, with their errors.
+    pub fn failed(&self) -> Vec<(&'static str, &Error)> {
+        [("pinv", &self.pinv), ("qp", &self.qp)]
+            .into_iter()
+            .filter_map(|(n, r)| r.outcome.error.as_ref().map(|e| (n, e)))
+            .collect()
+    }
+}
+
+/// Counts the steps at which a run violated a limit: distance below `d_s`
+/// (or below 0 without obstacle dampers) and joints outside their limits.
+#[derive(Debug, Clone, Copy, Default)]
+struct Violations {
+    stopping: f64,
+    distance: usize,
+    joints: usize,
+}
+
+impl Violations {
+    fn push(&mut self, r: &LogRow) {
+        self.distance += usize::from(r.min_distance.is_some_and(|d| d < self.stopping - 1e-3));
+        self.joints += usize::from(r.min_joint_margin.is_some_and(|m| m < 0.0));
+    }
+}
+
+/// How a run ended, for the comparison table.
+fn outcome_cell(r: &RunReport) -> String {
+    match (&r.outcome.error, r.summary.error_time) {
+        (None, _) => format!("completed ({} steps)", r.summary.steps),
+        (Some(_), t) => format!(
+            "**failed** at t = {:.3} s (step {})",
+            t.unwrap_or(r.summary.time_reached),
+            r.summary.error_step.unwrap_or(r.summary.steps)
+        ),
+    }
 }
 
 /// Runs the scenario with the pseudo-inverse and with the QP controller and
 /// writes `pinv/`, `qp/` (each as [`run_to_dir`]), `comparison.md`,
-/// `comparison.json` and `comparison.svg`.
+/// `comparison.json` and `comparison.svg`. A side that stopped early or
+/// failed is said so in the table (`run` row) and in `comparison.json`
+/// (its summary's `error`); [`Comparison::failed`] tells the caller.
 pub fn compare_to_dir(scenario: &Scenario, out_dir: &Path) -> Result<Comparison> {
     let mut pinv = scenario.pinv_controller()?;
     let mut qp = scenario.qp_controller()?;
-    let rp = run_controller_to_dir(scenario, &mut pinv, &out_dir.join("pinv"), false)?;
-    let rq = run_controller_to_dir(scenario, &mut qp, &out_dir.join("qp"), false)?;
     let stopping = qp.settings().obstacles.map_or(0.0, |o| o.stopping);
+    let mut vp = Violations {
+        stopping,
+        ..Default::default()
+    };
+    let mut vq = vp;
+    let rp = run_controller_to_dir_with(scenario, &mut pinv, &out_dir.join("pinv"), false, &mut |r| vp.push(r))?;
+    let rq = run_controller_to_dir_with(scenario, &mut qp, &out_dir.join("qp"), false, &mut |r| vq.push(r))?;
     let opt = |v: Option<f64>, digits: usize| v.map_or("–".to_string(), |x| format!("{x:.digits$}"));
     let mut table = format!("| {} | pinv | qp |\n|---|---|---|\n", scenario.name);
-    let (vp, vq) = (
-        violations(&rp.outcome.rows, stopping),
-        violations(&rq.outcome.rows, stopping),
-    );
+    let (vp, vq) = ((vp.distance, vp.joints), (vq.distance, vq.joints));
     let lines: Vec<(String, String, String)> = vec![
+        ("run".into(), outcome_cell(&rp), outcome_cell(&rq)),
         (
             "max ‖e‖ after the transient".into(),
             opt(rp.summary.tracking_error_max_after_transient, 6),
@@ -254,7 +438,7 @@ pub fn compare_to_dir(scenario: &Scenario, out_dir: &Path) -> Result<Comparison>
         table.push_str(&format!("| {k} | {a} | {b} |\n"));
     }
     let md = out_dir.join("comparison.md");
-    std::fs::write(&md, &table).map_err(io_err(&md))?;
+    std::fs::write(&md, &table).map_err(write_err(&md))?;
     let json = serde_json::json!({
         "scenario": scenario.name,
         "pinv": rp.summary,
@@ -267,11 +451,11 @@ pub fn compare_to_dir(scenario: &Scenario, out_dir: &Path) -> Result<Comparison>
     });
     let jp = out_dir.join("comparison.json");
     let text = serde_json::to_string_pretty(&json).map_err(|e| Error::param("comparison", e.to_string()))?;
-    std::fs::write(&jp, text + "\n").map_err(io_err(&jp))?;
+    std::fs::write(&jp, text + "\n").map_err(write_err(&jp))?;
     crate::plot::write_comparison(
         scenario,
-        &rp.outcome.rows,
-        &rq.outcome.rows,
+        &rp.figure_rows,
+        &rq.figure_rows,
         &out_dir.join("comparison.svg"),
     )?;
     Ok(Comparison {

@@ -16,8 +16,20 @@
 //! stages evaluate the law with the memory of step k − 1, as a drive that
 //! receives one command per period would see it.
 //!
-//! A state that becomes non-finite, or a controller error, stops the run;
-//! the rows logged so far are kept and the error is returned with them.
+//! A run fails — it stops, keeps the rows logged so far and returns the
+//! error with them — when
+//!
+//! * the controller returns an error, or the configuration q or the task
+//!   error ‖e‖ becomes non-finite;
+//! * it **diverges**: a configuration coordinate leaves ±[`DIVERGENCE_Q_MAX`]
+//!   (m or rad), or the task error exceeds [`DIVERGENCE_ERROR_FACTOR`] times
+//!   max(‖e(0)‖, 1) (m, or m and rad for pose tasks);
+//! * it **ends in a persistent safe stop**: its last
+//!   max(1, round([`PERSISTENT_STOP_TIME`]/dt)) steps (or all its steps,
+//!   if fewer) have status `safe_stop` or `fallback_safe_stop`.
+//!
+//! Each is an [`Error::RunFailed`] (or the controller's own error) naming
+//! the step and the time.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -32,6 +44,21 @@ use crate::kinematics::{Kinematics, TaskRows};
 use crate::model::MobileManipulator;
 use crate::task::Task;
 use crate::trajectory::Reference;
+
+/// Bound on every configuration coordinate |q_i| (m or rad) beyond which a
+/// run is diverging.
+pub const DIVERGENCE_Q_MAX: f64 = 1e6;
+
+/// A run is diverging when ‖e‖ exceeds this factor times max(‖e(0)‖, 1).
+pub const DIVERGENCE_ERROR_FACTOR: f64 = 10.0;
+
+/// A run that ends with this much time (s) of consecutive safe stops failed.
+pub const PERSISTENT_STOP_TIME: f64 = 1.0;
+
+/// Whether a status name is a safe stop (u = 0 because the law failed).
+pub fn is_safe_stop(status: &str) -> bool {
+    status == "safe_stop" || status == "fallback_safe_stop"
+}
 
 /// Integration scheme.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -205,12 +232,56 @@ fn residual(robot: &MobileManipulator, q0: &[f64], q1: &[f64], dt: f64) -> f64 {
 }
 
 /// Runs the closed loop from q0. `sink` sees every row as soon as it is
-/// logged (e.g. to stream a CSV file).
+/// logged (e.g. to stream a CSV file); every row is also kept in
+/// [`SimOutcome::rows`].
 pub fn simulate(
     controller: &mut dyn Controller,
     monitor: &mut Monitor,
     q0: &[f64],
     settings: &SimSettings,
+    sink: &mut dyn FnMut(&LogRow),
+) -> Result<SimOutcome> {
+    simulate_impl(controller, monitor, q0, settings, true, sink)
+}
+
+/// As [`simulate`], but keeps no rows ([`SimOutcome::rows`] is empty): the
+/// sink is the only consumer, and memory does not grow with the run length.
+pub fn simulate_streaming(
+    controller: &mut dyn Controller,
+    monitor: &mut Monitor,
+    q0: &[f64],
+    settings: &SimSettings,
+    sink: &mut dyn FnMut(&LogRow),
+) -> Result<SimOutcome> {
+    simulate_impl(controller, monitor, q0, settings, false, sink)
+}
+
+/// Why a logged row means the run failed (see the module docs), if it does.
+fn row_failure(row: &LogRow, e0: f64) -> Option<String> {
+    if !row.error_norm.is_finite() {
+        return Some(format!("the task error is not finite ({})", row.error_norm));
+    }
+    if let Some((i, v)) = row.q.iter().enumerate().find(|(_, v)| v.abs() > DIVERGENCE_Q_MAX) {
+        return Some(format!(
+            "diverging: |q[{i}]| = {v:e} exceeds {DIVERGENCE_Q_MAX:e} (m or rad)"
+        ));
+    }
+    let bound = DIVERGENCE_ERROR_FACTOR * e0.max(1.0);
+    if row.error_norm > bound {
+        return Some(format!(
+            "diverging: the task error {:e} exceeds {DIVERGENCE_ERROR_FACTOR} × max(‖e(0)‖, 1) = {bound:e}",
+            row.error_norm
+        ));
+    }
+    None
+}
+
+fn simulate_impl(
+    controller: &mut dyn Controller,
+    monitor: &mut Monitor,
+    q0: &[f64],
+    settings: &SimSettings,
+    keep_rows: bool,
     sink: &mut dyn FnMut(&LogRow),
 ) -> Result<SimOutcome> {
     settings.validate()?;
@@ -220,7 +291,10 @@ pub fn simulate(
     let nx = controller.state().len();
     let dt = settings.dt;
     let n_steps = (settings.duration / dt).round() as usize;
-    let mut rows = Vec::with_capacity(n_steps + 1);
+    let mut rows = Vec::with_capacity(if keep_rows { n_steps + 1 } else { 0 });
+    let stop_window = ((PERSISTENT_STOP_TIME / dt).round() as usize).clamp(1, n_steps + 1);
+    let mut stops_since: Option<(usize, f64)> = None;
+    let mut e0 = 0.0;
     let mut q = q0.to_vec();
     let mut q_prev = q0.to_vec();
     let mut x = controller.state().to_vec();
@@ -281,8 +355,30 @@ pub fn simulate(
         if let Err(e) = monitor.fill(&q, t, &mut row) {
             return Ok(SimOutcome { rows, error: Some(e) });
         }
+        if k == 0 {
+            e0 = row.error_norm;
+        }
         sink(&row);
-        rows.push(row);
+        let failure = row_failure(&row, e0);
+        if is_safe_stop(row.status) {
+            stops_since.get_or_insert((k, t));
+        } else {
+            stops_since = None;
+        }
+        if keep_rows {
+            rows.push(row);
+        }
+        if let Some(reason) = failure {
+            let error = Error::RunFailed {
+                step: k,
+                time: t,
+                reason,
+            };
+            return Ok(SimOutcome {
+                rows,
+                error: Some(error),
+            });
+        }
         if k == n_steps {
             break;
         }
@@ -342,6 +438,22 @@ pub fn simulate(
         q.copy_from_slice(&qn);
         last_residual = residual(&robot, &q_prev, &q, dt);
     }
+    if let Some((step, time)) = stops_since
+        && n_steps + 1 - step >= stop_window
+    {
+        let error = Error::RunFailed {
+            step,
+            time,
+            reason: format!(
+                "the run ends in a persistent safe stop: every step from here to the end ({} steps) is a safe stop",
+                n_steps + 1 - step
+            ),
+        };
+        return Ok(SimOutcome {
+            rows,
+            error: Some(error),
+        });
+    }
     Ok(SimOutcome { rows, error: None })
 }
 
@@ -367,7 +479,7 @@ pub struct Summary {
     pub steps: usize,
     /// Simulated time reached, s.
     pub time_reached: f64,
-    /// max ‖e‖ over the run.
+    /// max ‖e‖ over the run (NaN if any logged ‖e‖ is NaN).
     pub tracking_error_max: f64,
     /// ‖e‖ at the last step.
     pub tracking_error_final: f64,
@@ -391,7 +503,8 @@ pub struct Summary {
     pub arm_manipulability_min: f64,
     /// Number of steps per controller status.
     pub status_counts: BTreeMap<String, usize>,
-    /// Control-cycle wall times, µs.
+    /// Control-cycle wall times, µs (median and p99 to 0.1 %, see
+    /// [`SummaryAccumulator`]).
     pub cycle_time_us: CycleTimes,
     /// QP: number of logged cycles that called Clarabel.
     pub solver_cycles: usize,
@@ -399,64 +512,225 @@ pub struct Summary {
     pub solver_cycle_time_us: Option<CycleTimes>,
     /// Final configuration.
     pub final_q: Vec<f64>,
-    /// Why the run stopped early (null when it completed).
+    /// Why the run stopped early or failed (null when it completed).
     pub error: Option<String>,
+    /// The step at which it stopped or failed (null when it completed).
+    pub error_step: Option<usize>,
+    /// The time of that step, s (null when it completed).
+    pub error_time: Option<f64>,
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let idx = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[idx]
+/// NaN-propagating maximum (`f64::max` drops a NaN).
+fn nan_max(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() { f64::NAN } else { a.max(b) }
 }
 
-impl Summary {
-    /// Summarises logged rows.
-    pub fn from_rows(scenario: &str, controller: &str, task: &Task, rows: &[LogRow], error: Option<&Error>) -> Self {
-        let transient = 3.0 / task.min_gain();
-        let fold = |f: &dyn Fn(&LogRow) -> f64, init: f64, op: fn(f64, f64) -> f64| rows.iter().map(f).fold(init, op);
-        let n = rows.len().max(1) as f64;
-        let mut times: Vec<f64> = rows.iter().map(|r| r.cycle_us).collect();
-        times.sort_by(f64::total_cmp);
-        let mut solver_times: Vec<f64> = rows
-            .iter()
-            .filter(|r| r.solver_iterations.is_some())
-            .map(|r| r.cycle_us)
-            .collect();
-        solver_times.sort_by(f64::total_cmp);
-        let cycle_times = |t: &[f64]| CycleTimes {
-            median: percentile(t, 0.5),
-            p99: percentile(t, 0.99),
-            max: t.last().copied().unwrap_or(f64::NAN),
-        };
-        let mut status_counts = BTreeMap::new();
-        for r in rows {
-            *status_counts.entry(r.status.to_string()).or_insert(0) += 1;
+/// NaN-propagating minimum.
+fn nan_min(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() { f64::NAN } else { a.min(b) }
+}
+
+/// A fixed-size histogram of cycle times on a logarithmic grid: bins of
+/// relative width 0.1 % from 1 ns to 10⁹ µs (27 632 bins). Percentiles are
+/// read as the centre of their bin (within 0.05 % of the exact order
+/// statistic), clamped to the exact extremes.
+#[derive(Debug, Clone)]
+struct TimeHistogram {
+    counts: Vec<u32>,
+    n: usize,
+    min: f64,
+    max: f64,
+}
+
+impl TimeHistogram {
+    const LOW: f64 = 1e-3;
+    const RATIO: f64 = 1.001;
+    const BINS: usize = 27_632;
+
+    fn new() -> Self {
+        TimeHistogram {
+            counts: vec![0; Self::BINS],
+            n: 0,
+            min: f64::INFINITY,
+            max: f64::NEG_INFINITY,
         }
-        let after: Vec<f64> = rows.iter().filter(|r| r.t > transient).map(|r| r.error_norm).collect();
+    }
+
+    fn bin(x: f64) -> usize {
+        if x.is_nan() || x <= Self::LOW {
+            return 0;
+        }
+        ((x / Self::LOW).ln() / Self::RATIO.ln())
+            .floor()
+            .min((Self::BINS - 1) as f64) as usize
+    }
+
+    fn push(&mut self, x: f64) {
+        let b = Self::bin(x);
+        self.counts[b] = self.counts[b].saturating_add(1);
+        self.n += 1;
+        self.min = nan_min(self.min, x);
+        self.max = nan_max(self.max, x);
+    }
+
+    /// The ((n − 1)·p).round()-th smallest value, to the bin's resolution.
+    fn percentile(&self, p: f64) -> f64 {
+        if self.n == 0 {
+            return f64::NAN;
+        }
+        let idx = ((self.n - 1) as f64 * p).round() as usize;
+        let mut seen = 0usize;
+        for (b, &c) in self.counts.iter().enumerate() {
+            seen += c as usize;
+            if seen > idx {
+                let centre = Self::LOW * Self::RATIO.powf(b as f64 + 0.5);
+                return centre.clamp(self.min, self.max);
+            }
+        }
+        self.max
+    }
+
+    fn times(&self) -> Option<CycleTimes> {
+        (self.n > 0).then(|| CycleTimes {
+            median: self.percentile(0.5),
+            p99: self.percentile(0.99),
+            max: self.max,
+        })
+    }
+}
+
+/// The [`Summary`] computed online, one row at a time, in memory that does
+/// not grow with the run length; [`Summary::from_rows`] is this accumulator
+/// fed with every row, so the two give the same numbers.
+#[derive(Debug, Clone)]
+pub struct SummaryAccumulator {
+    transient: f64,
+    steps: usize,
+    last_t: f64,
+    error_max: f64,
+    error_final: f64,
+    error_after: Option<f64>,
+    min_distance: Option<f64>,
+    min_margin: Option<f64>,
+    residual_max: f64,
+    w_sum: f64,
+    w_min: f64,
+    wa_sum: f64,
+    wa_min: f64,
+    status_counts: BTreeMap<&'static str, usize>,
+    cycle: TimeHistogram,
+    solver: TimeHistogram,
+    final_q: Vec<f64>,
+}
+
+impl SummaryAccumulator {
+    /// An empty accumulator for a task (its gains set the transient time).
+    pub fn new(task: &Task) -> Self {
+        SummaryAccumulator {
+            transient: 3.0 / task.min_gain(),
+            steps: 0,
+            last_t: 0.0,
+            error_max: 0.0,
+            error_final: f64::NAN,
+            error_after: None,
+            min_distance: None,
+            min_margin: None,
+            residual_max: 0.0,
+            w_sum: 0.0,
+            w_min: f64::INFINITY,
+            wa_sum: 0.0,
+            wa_min: f64::INFINITY,
+            status_counts: BTreeMap::new(),
+            cycle: TimeHistogram::new(),
+            solver: TimeHistogram::new(),
+            final_q: Vec::new(),
+        }
+    }
+
+    /// Adds one logged row.
+    pub fn push(&mut self, r: &LogRow) {
+        self.steps += 1;
+        self.last_t = r.t;
+        self.error_max = nan_max(self.error_max, r.error_norm);
+        self.error_final = r.error_norm;
+        if r.t > self.transient {
+            self.error_after = Some(self.error_after.map_or(r.error_norm, |m| nan_max(m, r.error_norm)));
+        }
+        if let Some(d) = r.min_distance {
+            self.min_distance = Some(self.min_distance.map_or(d, |m| nan_min(m, d)));
+        }
+        if let Some(d) = r.min_joint_margin {
+            self.min_margin = Some(self.min_margin.map_or(d, |m| nan_min(m, d)));
+        }
+        self.residual_max = nan_max(self.residual_max, r.nonholonomic_residual);
+        self.w_sum += r.manipulability;
+        self.w_min = nan_min(self.w_min, r.manipulability);
+        self.wa_sum += r.arm_manipulability;
+        self.wa_min = nan_min(self.wa_min, r.arm_manipulability);
+        *self.status_counts.entry(r.status).or_insert(0) += 1;
+        self.cycle.push(r.cycle_us);
+        if r.solver_iterations.is_some() {
+            self.solver.push(r.cycle_us);
+        }
+        self.final_q.clear();
+        self.final_q.extend_from_slice(&r.q);
+    }
+
+    /// Number of rows pushed.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// The summary of the rows pushed; `error` is why the run stopped, and
+    /// `dt` gives the time of the step that could not be completed when the
+    /// error does not say (a controller or integration error).
+    pub fn finish(&self, scenario: &str, controller: &str, error: Option<&Error>, dt: f64) -> Summary {
+        let n = self.steps.max(1) as f64;
+        let (error_step, error_time) = match error.map(Error::root) {
+            None => (None, None),
+            Some(Error::RunFailed { step, time, .. }) => (Some(*step), Some(*time)),
+            Some(_) => (Some(self.steps), Some(self.steps as f64 * dt)),
+        };
         Summary {
             scenario: scenario.to_string(),
             controller: controller.to_string(),
-            steps: rows.len(),
-            time_reached: rows.last().map_or(0.0, |r| r.t),
-            tracking_error_max: fold(&|r| r.error_norm, 0.0, f64::max),
-            tracking_error_final: rows.last().map_or(f64::NAN, |r| r.error_norm),
-            tracking_error_max_after_transient: after.iter().copied().reduce(f64::max),
-            transient_time: transient,
-            min_obstacle_distance: rows.iter().filter_map(|r| r.min_distance).reduce(f64::min),
-            min_joint_limit_margin: rows.iter().filter_map(|r| r.min_joint_margin).reduce(f64::min),
-            nonholonomic_residual_max: fold(&|r| r.nonholonomic_residual, 0.0, f64::max),
-            manipulability_mean: rows.iter().map(|r| r.manipulability).sum::<f64>() / n,
-            manipulability_min: fold(&|r| r.manipulability, f64::INFINITY, f64::min),
-            arm_manipulability_mean: rows.iter().map(|r| r.arm_manipulability).sum::<f64>() / n,
-            arm_manipulability_min: fold(&|r| r.arm_manipulability, f64::INFINITY, f64::min),
-            status_counts,
-            cycle_time_us: cycle_times(&times),
-            solver_cycles: solver_times.len(),
-            solver_cycle_time_us: (!solver_times.is_empty()).then(|| cycle_times(&solver_times)),
-            final_q: rows.last().map_or_else(Vec::new, |r| r.q.clone()),
+            steps: self.steps,
+            time_reached: self.last_t,
+            tracking_error_max: self.error_max,
+            tracking_error_final: self.error_final,
+            tracking_error_max_after_transient: self.error_after,
+            transient_time: self.transient,
+            min_obstacle_distance: self.min_distance,
+            min_joint_limit_margin: self.min_margin,
+            nonholonomic_residual_max: self.residual_max,
+            manipulability_mean: self.w_sum / n,
+            manipulability_min: self.w_min,
+            arm_manipulability_mean: self.wa_sum / n,
+            arm_manipulability_min: self.wa_min,
+            status_counts: self.status_counts.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
+            cycle_time_us: self.cycle.times().unwrap_or(CycleTimes {
+                median: f64::NAN,
+                p99: f64::NAN,
+                max: f64::NAN,
+            }),
+            solver_cycles: self.solver.n,
+            solver_cycle_time_us: self.solver.times(),
+            final_q: self.final_q.clone(),
             error: error.map(|e| e.to_string()),
+            error_step,
+            error_time,
         }
+    }
+}
+
+impl Summary {
+    /// Summarises logged rows (see [`SummaryAccumulator`]).
+    pub fn from_rows(scenario: &str, controller: &str, task: &Task, rows: &[LogRow], error: Option<&Error>) -> Self {
+        let mut acc = SummaryAccumulator::new(task);
+        for r in rows {
+            acc.push(r);
+        }
+        let dt = if rows.len() >= 2 { rows[1].t - rows[0].t } else { 0.0 };
+        acc.finish(scenario, controller, error, dt)
     }
 }

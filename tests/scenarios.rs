@@ -208,13 +208,17 @@ fn a_run_that_goes_non_finite_stops_and_keeps_its_log() {
     let report = tandem::report::run_controller_to_dir(&s, &mut c, &dir, false).unwrap();
     let err = report.outcome.error.as_ref().expect("the run must stop");
     assert!(err.to_string().contains("not finite"), "{err}");
-    let n = report.outcome.rows.len();
+    let n = report.summary.steps;
     assert!(n > 100 && n < 120, "stopped after {n} rows");
+    // The step that could not be completed, and its time.
+    assert_eq!(report.summary.error_step, Some(n));
+    assert!((report.summary.error_time.unwrap() - n as f64 * 0.01).abs() < 1e-9);
     let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
     assert_eq!(csv.lines().count(), n + 1, "the log written so far is kept");
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert!(json["error"].as_str().unwrap().contains("not finite"));
+    assert_eq!(json["error_step"].as_u64().unwrap() as usize, n);
     assert_eq!(json["steps"].as_u64().unwrap() as usize, n);
 }
 
