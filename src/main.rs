@@ -258,6 +258,15 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
     if cycles == 0 {
         return Err("--cycles must be at least 1".into());
     }
+    // Sizes that the timing buffers and the seeded world are allocated for.
+    const MAX_CYCLES: usize = 10_000_000;
+    const MAX_OBSTACLES: usize = 1000;
+    if cycles > MAX_CYCLES {
+        return Err(format!("--cycles must be at most {MAX_CYCLES}, got {cycles}").into());
+    }
+    if obstacles > MAX_OBSTACLES {
+        return Err(format!("--obstacles must be at most {MAX_OBSTACLES}, got {obstacles}").into());
+    }
     let set = match states {
         StatesArg::Tracking => StateSet::Tracking,
         StatesArg::Saturated => StateSet::Saturated,

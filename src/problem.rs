@@ -898,6 +898,14 @@ fn check_file(file: &ScenarioFile, robot: &MobileManipulator) -> Result<()> {
             orientation_numbers(orientation)?;
         }
     }
+    for (i, v) in file.initial.q.iter().enumerate() {
+        if !(v.is_finite() && v.abs() <= crate::sim::DIVERGENCE_Q_MAX) {
+            return Err(Error::param(
+                format!("initial.q[{i}]"),
+                format!("must be finite and within ±{:e}, got {v}", crate::sim::DIVERGENCE_Q_MAX),
+            ));
+        }
+    }
     if let Gain::Vector(v) = &file.task.gain {
         finite_all("task.gain", v)?;
     }
@@ -912,9 +920,16 @@ fn check_file(file: &ScenarioFile, robot: &MobileManipulator) -> Result<()> {
             non_negative(&format!("controller.{name}"), v)?;
         }
     }
+    if let Some(v) = c.null_space_norm_max
+        && (v.is_nan() || v <= 0.0)
+    {
+        return Err(Error::param(
+            "controller.null_space_norm_max",
+            format!("must be > 0 (inf = no bound), got {v}"),
+        ));
+    }
     for (name, v) in [
         ("eps_sigma", c.eps_sigma),
-        ("null_space_norm_max", c.null_space_norm_max),
         ("slack_weight", c.slack_weight),
         ("wheel_speed_max", c.wheel_speed_max),
         ("eps1", c.eps1),

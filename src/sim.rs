@@ -291,7 +291,7 @@ fn simulate_impl(
     let nx = controller.state().len();
     let dt = settings.dt;
     let n_steps = (settings.duration / dt).round() as usize;
-    let mut rows = Vec::with_capacity(if keep_rows { n_steps + 1 } else { 0 });
+    let mut rows = Vec::with_capacity(if keep_rows { (n_steps + 1).min(1 << 16) } else { 0 });
     let stop_window = ((PERSISTENT_STOP_TIME / dt).round() as usize).clamp(1, n_steps + 1);
     let mut stops_since: Option<(usize, f64)> = None;
     let mut e0 = 0.0;

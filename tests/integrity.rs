@@ -594,3 +594,83 @@ fn outputs_stay_in_their_folder_and_are_not_overwritten_silently() {
     assert_eq!(out.status.code(), Some(1));
     assert!(tandem_in(&cwd, &["inspect", "frankie"]).status.success());
 }
+
+#[test]
+fn no_panic_whatever_the_input() {
+    let root = problems_copy("no-panic");
+    let p = root.join("problems");
+    let cwd = root.join("cwd");
+    std::fs::create_dir_all(&cwd).unwrap();
+    // Sizes that make parry's penetration query panic are refused at load
+    // (exit 1, not a panic's 101).
+    edit(&p.join("g2_obstacle.toml"), "radius = 0.1", "radius = 1e200");
+    let out = tandem_in(&cwd, &["run", p.join("g2_obstacle.toml").to_str().unwrap(), "--quiet"]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("obstacles[0].radius") && stderr.contains("at most 100"),
+        "{stderr}"
+    );
+    assert!(files_under(&cwd).is_empty());
+    // Every shape at the largest accepted size, on the robot and beside it,
+    // runs.
+    let g2 = std::fs::read_to_string(problems_dir().join("../g2_obstacle.toml")).unwrap();
+    let m = tandem::problem::MAX_OBSTACLE_SIZE;
+    for shape in [
+        format!("shape = \"ball\"\nradius = {m:.1}"),
+        format!("shape = \"cuboid\"\nhalf_extents = [{m:.1}, {m:.1}, {m:.1}]"),
+        format!("shape = \"capsule\"\nradius = {m:.1}\nheight = {m:.1}"),
+        format!("shape = \"cylinder\"\nradius = {m:.1}\nheight = {m:.1}"),
+    ] {
+        for xyz in ["[0.0, 0.0, 0.0]", "[0.3, 0.0, 0.1]", "[1000.0, -1000.0, 1000.0]"] {
+            let text = g2
+                .replace("shape = \"cylinder\"\nradius = 0.1\nheight = 2.0", &shape)
+                .replace("xyz = [1.5, -0.25, 0.0]", &format!("xyz = {xyz}"))
+                .replace("duration = 24.0", "duration = 0.1");
+            let s = Scenario::from_toml_str(&text, &problems_dir().join(".."), Path::new("<t>"), "t").unwrap();
+            let mut c = s.controller().unwrap();
+            let mut mon = s.monitor().unwrap();
+            tandem::sim::simulate(c.as_mut(), &mut mon, &s.q0, &s.simulation, &mut |_| {}).unwrap();
+        }
+    }
+    // `tandem bench` sizes are checked before anything is allocated.
+    for args in [
+        ["bench", "pmm2r", "--obstacles", "18446744073709551615"],
+        ["bench", "pmm2r", "--cycles", "1000000000000"],
+    ] {
+        let out = tandem_in(&cwd, &args);
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(args[2]) && stderr.contains("at most"), "{stderr}");
+    }
+}
+
+#[test]
+fn default_bounds_keep_commands_finite_and_small() {
+    // The G2 disc moved onto the robot's start: the obstacle potential's
+    // gradient is huge, the default bound on ‖g‖ (10) keeps every step small
+    // (without it the robot moved 84 km in one RK4 step).
+    let text = std::fs::read_to_string(problems_dir().join("../g2_obstacle.toml"))
+        .unwrap()
+        .replace("xyz = [1.5, -0.25, 0.0]", "xyz = [0.0, 0.0, 0.0]");
+    let s = Scenario::from_toml_str(&text, &problems_dir().join(".."), Path::new("<t>"), "t").unwrap();
+    assert_eq!(
+        tandem::control::PinvSettings::default().null_space_norm_max,
+        tandem::control::PinvSettings::DEFAULT_NULL_SPACE_NORM_MAX
+    );
+    let rows = run_scenario(&s);
+    let step = rows
+        .windows(2)
+        .map(|w| ((w[1].q[0] - w[0].q[0]).powi(2) + (w[1].q[1] - w[0].q[1]).powi(2)).sqrt())
+        .fold(0.0, f64::max);
+    assert!(step < 0.1, "largest platform step {step} m");
+    let umax = rows
+        .iter()
+        .flat_map(|r| r.u.iter().map(|v| v.abs()))
+        .fold(0.0, f64::max);
+    assert!(umax < 20.0, "largest command {umax}");
+    // `null_space_norm_max = inf` still removes the bound.
+    let unbounded = text.replace("kind = \"pinv\"", "kind = \"pinv\"\nnull_space_norm_max = inf");
+    let s = Scenario::from_toml_str(&unbounded, &problems_dir().join(".."), Path::new("<t>"), "t").unwrap();
+    assert!(s.pinv_controller().is_ok());
+}

@@ -55,15 +55,24 @@ pub struct PinvSettings {
     /// Bound on ‖g‖ (Euclidean norm in η units): g is scaled down to this norm
     /// when larger. A repulsive potential grows like 1/d³ near contact and can
     /// otherwise command null-space velocities far beyond what the integrator
-    /// or the robot can follow. `inf` (default) = no bound.
+    /// or the robot can follow (a robot started inside an obstacle was moved
+    /// 84 km in one step). Default [`PinvSettings::DEFAULT_NULL_SPACE_NORM_MAX`]; `inf` = no
+    /// bound.
     pub null_space_norm_max: f64,
+}
+
+impl PinvSettings {
+    /// Default bound on ‖g‖, in η units (10): above every ‖g‖ that the
+    /// shipped scenarios reach (at most 5.6, in G2), so their results are
+    /// unchanged.
+    pub const DEFAULT_NULL_SPACE_NORM_MAX: f64 = 10.0;
 }
 
 impl Default for PinvSettings {
     fn default() -> Self {
         PinvSettings {
             pseudo_inverse: PseudoInverse::Exact,
-            null_space_norm_max: f64::INFINITY,
+            null_space_norm_max: Self::DEFAULT_NULL_SPACE_NORM_MAX,
         }
     }
 }
