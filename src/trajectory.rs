@@ -20,12 +20,15 @@ pub enum TimeLaw {
 }
 
 impl TimeLaw {
-    /// `(s(τ), ds/dτ)`, with τ clamped to [0, 1] (and ds/dτ = 0 outside).
+    /// `(s(τ), ds/dτ)`. On the closed interval [0, 1] the derivative is the
+    /// law's own (one-sided at τ = 0 and τ = 1: the linear law moves at
+    /// ds/dτ = 1 from its first instant to its last); outside it τ is
+    /// clamped and ds/dτ = 0.
     pub fn eval(self, tau: f64) -> (f64, f64) {
-        if tau <= 0.0 {
+        if tau < 0.0 {
             return (0.0, 0.0);
         }
-        if tau >= 1.0 {
+        if tau > 1.0 {
             return (1.0, 0.0);
         }
         match self {

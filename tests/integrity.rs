@@ -674,3 +674,76 @@ fn default_bounds_keep_commands_finite_and_small() {
     let s = Scenario::from_toml_str(&unbounded, &problems_dir().join(".."), Path::new("<t>"), "t").unwrap();
     assert!(s.pinv_controller().is_ok());
 }
+
+/// G0 with the linear time law: the line starts at t = 0 with its full
+/// velocity.
+fn g0_linear(integrator: &str, dt: f64) -> Scenario {
+    let text = std::fs::read_to_string(problems_dir().join("../g0_blackboard.toml"))
+        .unwrap()
+        .replace("time_law = \"quintic\"", "time_law = \"linear\"")
+        .replace("integrator = \"rk4\"", &format!("integrator = \"{integrator}\""))
+        .replace("dt = 0.01", &format!("dt = {dt}"))
+        .replace("duration = 24.0", "duration = 5.0");
+    Scenario::from_toml_str(&text, &problems_dir().join(".."), Path::new("<g0-linear>"), "g0").unwrap()
+}
+
+fn task_errors(rows: &[tandem::sim::LogRow]) -> Vec<[f64; 2]> {
+    rows.iter()
+        .map(|r| [r.xi_ref[0] - r.xi[0], r.xi_ref[1] - r.xi[1]])
+        .collect()
+}
+
+#[test]
+fn the_linear_time_law_has_its_velocity_at_both_ends() {
+    use tandem::trajectory::TimeLaw;
+    assert_eq!(TimeLaw::Linear.eval(0.0), (0.0, 1.0));
+    assert_eq!(TimeLaw::Linear.eval(1.0), (1.0, 1.0));
+    assert_eq!(TimeLaw::Linear.eval(-1e-12), (0.0, 0.0));
+    assert_eq!(TimeLaw::Linear.eval(1.0 + 1e-12), (1.0, 0.0));
+    assert_eq!(TimeLaw::Quintic.eval(0.0), (0.0, 0.0));
+    assert_eq!(TimeLaw::Quintic.eval(1.0), (1.0, 0.0));
+
+    // RK4 (law re-evaluated at every stage): e(t) = e^{−Wt} e(0) to 1e−9
+    // from the first step on.
+    let s = g0_linear("rk4", 0.01);
+    let rows = run_scenario(&s);
+    let e = task_errors(&rows);
+    assert!(e[0][1].abs() > 0.09, "G0 starts with an error");
+    for (r, ek) in rows.iter().zip(&e) {
+        let decay = (-2.0 * r.t).exp();
+        let dev = (0..2).map(|i| (ek[i] - decay * e[0][i]).abs()).fold(0.0, f64::max);
+        assert!(dev <= 1e-9, "t = {}: ‖e − e^(−2t)e(0)‖ = {dev:e}", r.t);
+    }
+
+    // ZOH: the command held over a step is the one at its start, so the
+    // error follows e^{−Wt} only to the hold's O(W dt) (2e−5 m here). The
+    // first instant must already carry the line's feed-forward: the run is
+    // the same as with a line that started 1 s earlier and passes through
+    // the same points at the same times.
+    for integrator in ["zoh", "rk4"] {
+        let s = g0_linear(integrator, 0.01);
+        let rows = run_scenario(&s);
+        let mut earlier = s.clone();
+        let v = nalgebra::Vector3::new(3.0 / 20.0, 0.0, 0.0);
+        earlier.reference.position = tandem::trajectory::PositionPath::Line {
+            start: nalgebra::Vector3::new(0.2, 0.8, 0.0) - v,
+            end: nalgebra::Vector3::new(3.2, 0.8, 0.0),
+            start_time: -1.0,
+            duration: 21.0,
+            time_law: TimeLaw::Linear,
+        };
+        let shifted = run_scenario(&earlier);
+        let dev = rows
+            .iter()
+            .zip(&shifted)
+            .flat_map(|(a, b)| a.q.iter().zip(&b.q).map(|(x, y)| (x - y).abs()))
+            .fold(0.0, f64::max);
+        assert!(
+            dev < 1e-12,
+            "{integrator}: the run differs by {dev:e} from the earlier-started line"
+        );
+        let (e, e1) = (task_errors(&rows), rows[1].t);
+        let first = (e[1][1] - (-2.0 * e1).exp() * e[0][1]).abs();
+        assert!(first < 2e-5, "{integrator}: first step deviates by {first:e}");
+    }
+}
