@@ -365,6 +365,14 @@ fn limits_from(spec: Option<&LimitsSpec>, dm: usize, ds: usize) -> Result<Platfo
             format!("must be positive, got {}", v[i]),
         ));
     }
+    if let Some(v) = &s.velocity_min
+        && let Some(i) = v.iter().position(|x| *x > 0.0)
+    {
+        return Err(Error::param(
+            format!("platform.limits.velocity_min[{i}]"),
+            format!("must be ≤ 0, got {}", v[i]),
+        ));
+    }
     if let Some(w) = s.wheel_speed_max {
         positive("platform.limits.wheel_speed_max", w, None)?;
     }

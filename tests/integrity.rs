@@ -747,3 +747,52 @@ fn the_linear_time_law_has_its_velocity_at_both_ends() {
         assert!(first < 2e-5, "{integrator}: first step deviates by {first:e}");
     }
 }
+
+#[test]
+fn a_long_run_is_streamed_in_bounded_memory() {
+    // 10⁵ steps of G0 (ZOH): every row reaches the CSV, none is kept in
+    // memory, the figures are drawn from a bounded, evenly spaced subset.
+    let text = std::fs::read_to_string(problems_dir().join("../g0_blackboard.toml"))
+        .unwrap()
+        .replace("duration = 24.0", "duration = 1000.0")
+        .replace("integrator = \"rk4\"", "integrator = \"zoh\"");
+    let s = Scenario::from_toml_str(&text, &problems_dir().join(".."), Path::new("<t>"), "t").unwrap();
+    let dir = std::env::temp_dir().join(format!("tandem-integrity-{}-long", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let report = tandem::report::run_to_dir(&s, &dir, false).unwrap();
+    assert!(report.outcome.error.is_none());
+    assert_eq!(report.summary.steps, 100_001);
+    assert!(report.outcome.rows.is_empty());
+    let kept = &report.figure_rows;
+    let cap = tandem::report::Decimator::CAP;
+    assert!(
+        kept.len() >= cap && kept.len() <= 2 * cap + 1,
+        "{} figure rows",
+        kept.len()
+    );
+    assert_eq!(kept.last().unwrap().t, 1000.0);
+    let gaps: Vec<f64> = kept.windows(2).map(|w| w[1].t - w[0].t).collect();
+    assert!(
+        gaps[..gaps.len() - 1].windows(2).all(|g| (g[0] - g[1]).abs() < 1e-9),
+        "evenly spaced"
+    );
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 100_002);
+    for fig in ["topview.svg", "timeplots.svg"] {
+        let n = std::fs::metadata(dir.join(fig)).unwrap().len();
+        assert!(n < 1_000_000, "{fig}: {n} bytes");
+    }
+    // The same summary as from every row in memory.
+    let mut c = s.controller().unwrap();
+    let mut m = s.monitor().unwrap();
+    let rows = tandem::sim::simulate(c.as_mut(), &mut m, &s.q0, &s.simulation, &mut |_| {})
+        .unwrap()
+        .rows;
+    let offline = tandem::sim::Summary::from_rows(&s.name, "pinv", &s.task, &rows, None);
+    let (mut a, mut b) = (offline, report.summary.clone());
+    // Wall-clock times differ from run to run.
+    a.cycle_time_us = b.cycle_time_us.clone();
+    a.solver_cycle_time_us = b.solver_cycle_time_us.clone();
+    b.controller = a.controller.clone();
+    assert_eq!(a, b);
+}
