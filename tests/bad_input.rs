@@ -194,23 +194,41 @@ fn nan_in_q() {
 
 #[test]
 fn invalid_parameters() {
+    // (what, file text, the field the message must name)
     let cases = [
-        ("negative wheel radius", pmm2r_text().replace("wheel_radius = 0.1", "wheel_radius = -0.1")),
-        ("limit vector length", pmm2r_text().replace("velocity_max = [0.5, 1.0]", "velocity_max = [0.5]")),
-        ("sigma", pmm2r_text().replace("{ sigma = 0, alpha = 0.0, d = 0.5", "{ sigma = 2, alpha = 0.0, d = 0.5")),
-        ("joint limits reversed", pmm2r_text().replace("q_min = -3.141592653589793, q_max = 3.141592653589793, qd_max = 1.5 },\n  { sigma = 0, alpha = 0.0, d = 0.5", "q_min = 1.0, q_max = -1.0, qd_max = 1.5 },\n  { sigma = 0, alpha = 0.0, d = 0.5")),
-        ("zero joint speed", pmm2r_text().replacen("qd_max = 1.5", "qd_max = 0.0", 1)),
-        ("mdh and urdf", pmm2r_text().replace("[arm]\n", "[arm]\nurdf = \"urdf/frankie.urdf\"\n")),
-        ("no arm", pmm2r_text().split("[arm]").next().unwrap().to_string() + "[arm]\n"),
+        ("negative wheel radius", pmm2r_text().replace("wheel_radius = 0.1", "wheel_radius = -0.1"), "platform.wheel_radius"),
+        ("limit vector length", pmm2r_text().replace("velocity_max = [0.5, 1.0]", "velocity_max = [0.5]"), "platform.limits.velocity_max"),
+        ("NaN limit", pmm2r_text().replace("velocity_max = [0.5, 1.0]", "velocity_max = [0.5, nan]"), "platform.limits.velocity_max[1]"),
+        ("sigma", pmm2r_text().replace("{ sigma = 0, alpha = 0.0, d = 0.5", "{ sigma = 2, alpha = 0.0, d = 0.5"), "arm.mdh[1].sigma"),
+        ("joint limits reversed", pmm2r_text().replace("q_min = -3.141592653589793, q_max = 3.141592653589793, qd_max = 1.5 },\n  { sigma = 0, alpha = 0.0, d = 0.5", "q_min = 1.0, q_max = -1.0, qd_max = 1.5 },\n  { sigma = 0, alpha = 0.0, d = 0.5"), "arm.mdh[0].q_min/q_max"),
+        ("NaN joint limit", pmm2r_text().replacen("q_min = -3.141592653589793", "q_min = nan", 1), "arm.mdh[0].q_min"),
+        ("zero joint speed", pmm2r_text().replacen("qd_max = 1.5", "qd_max = 0.0", 1), "arm.mdh[0].qd_max"),
+        ("huge link", pmm2r_text().replace("d = 0.5,", "d = 1e308,"), "arm.mdh[1].d"),
+        ("NaN mount", pmm2r_text().replace("xyz = [0.2, 0.0, 0.0]", "xyz = [0.2, nan, 0.0]"), "mount.xyz[1]"),
+        ("NaN tool", pmm2r_text().replace("tool = { xyz = [0.5, 0.0, 0.0] }", "tool = { xyz = [0.5, 0.0, 0.0], rpy = [inf, 0.0, 0.0] }"), "arm.tool.rpy[0]"),
+        ("NaN collision centre", pmm2r_text().replace("center = [0.0, 0.0, 0.0]", "center = [0.0, nan, 0.0]"), "collision.platform.center[1]"),
+        ("negative link radius", pmm2r_text().replace("link_radius = 0.0", "link_radius = -0.1"), "collision.link_radius"),
+        ("mdh and urdf", pmm2r_text().replace("[arm]\n", "[arm]\nurdf = \"urdf/frankie.urdf\"\n"), "'arm'"),
+        ("no arm", pmm2r_text().split("[arm]").next().unwrap().to_string() + "[arm]\n", "'arm'"),
     ];
-    for (what, text) in cases {
+    for (what, text, field) in cases {
         assert_ne!(text, pmm2r_text(), "{what}: the replacement did not apply");
         let err = load_str(&text).unwrap_err();
-        assert!(!err.to_string().is_empty(), "{what}");
         assert!(
             matches!(err, Error::InvalidParameter { .. } | Error::DimensionMismatch { .. }),
             "{what}: {err}"
         );
+        assert!(
+            err.to_string().contains(field),
+            "{what}: '{err}' does not name '{field}'"
+        );
     }
+    // From a file, the message also names the file.
+    let dir = std::env::temp_dir().join(format!("tandem-bad-input-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("bad_robot.toml");
+    std::fs::write(&path, pmm2r_text().replace("d = 0.5,", "d = 1e308,")).unwrap();
+    let err = MobileManipulator::from_file(&path).unwrap_err().to_string();
+    assert!(err.contains("bad_robot.toml") && err.contains("arm.mdh[1].d"), "{err}");
     let _ = Path::new(".");
 }

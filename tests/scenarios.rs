@@ -23,6 +23,210 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
+/// The header comment of a scenario file.
+fn header(path: &std::path::Path) -> String {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .take_while(|l| l.starts_with('#'))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+fn near(what: &str, got: f64, want: f64, tol: f64) {
+    assert!((got - want).abs() <= tol, "{what}: {got} vs {want} ± {tol}");
+}
+
+/// max over t > t0 of ‖p − p_r‖ and |θ − θ_r| for a decomposition run.
+fn platform_offsets(s: &Scenario, rows: &[tandem::sim::LogRow], t0: f64) -> (f64, f64) {
+    let c = s.decomposed_controller().unwrap();
+    rows.iter().filter(|r| r.t > t0).fold((0.0, 0.0), |(dp, dth), r| {
+        let (g, _) = c.planner().sample(&s.reference, r.t);
+        let p = ((r.q[0] - g.x).powi(2) + (r.q[1] - g.y).powi(2)).sqrt();
+        let th = tandem::math::wrap_angle(r.q[2] - g.z).abs();
+        (f64::max(dp, p), f64::max(dth, th))
+    })
+}
+
+/// Runs every shipped scenario to its end and checks the outcome its header
+/// states (the numbers the header gives, to the precision it gives them).
+#[test]
+fn every_scenario_file_reproduces_the_outcome_its_header_states() {
+    let mut n = 0;
+    for entry in std::fs::read_dir(problems()).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
+        let s = Scenario::from_file(&path).unwrap();
+        let head = header(&path);
+        let rows = common::run_scenario(&s);
+        let sum = tandem::sim::Summary::from_rows(&s.name, "x", &s.task, &rows, None);
+        let has = |needle: &str| assert!(head.contains(needle), "{}: the header does not state {needle}", s.name);
+        let peak = |i: usize| rows.iter().map(|r| r.u[i].abs()).fold(0.0, f64::max);
+        let after = sum.tracking_error_max_after_transient.unwrap();
+        let after3 = rows
+            .iter()
+            .filter(|r| r.t > 3.0)
+            .map(|r| r.error_norm)
+            .fold(0.0, f64::max);
+        let d_min = sum.min_obstacle_distance.unwrap_or(f64::NAN);
+        let statuses: Vec<&String> = sum.status_counts.keys().collect();
+        // No run of a shipped scenario falls back or stops.
+        assert!(
+            statuses.iter().all(|k| ["exact", "solved"].contains(&k.as_str())),
+            "{}: {statuses:?}",
+            s.name
+        );
+        let dev = |i: usize, target: f64| rows.iter().map(|r| (r.q[i] - target).abs()).fold(0.0, f64::max);
+        match s.name.as_str() {
+            "g0_blackboard" => {
+                has("0.5898");
+                has("1.0377");
+                near("mean w", sum.manipulability_mean, 1.0377, 1e-3);
+                near("min w", sum.manipulability_min, 0.5898, 1e-3);
+                for (a, b) in sum.final_q.iter().zip([2.268, 0.148, 0.108, 0.344, 0.517]) {
+                    near("final q", *a, b, 1e-3);
+                }
+            }
+            "g2_no_criterion" => {
+                has("G0's law");
+                has("−0.028");
+                near("d_min", d_min, -0.028, 1e-3);
+                near("mean w", sum.manipulability_mean, 1.0377, 1e-3);
+            }
+            "g1_joint_centering" | "qp_q0_equivalence" => {
+                if s.name == "g1_joint_centering" {
+                    has("(0.108, 0.246)");
+                } else {
+                    has("reproduces G1");
+                }
+                near("max |q1 − q̄1|", dev(3, std::f64::consts::FRAC_PI_4), 0.108, 2e-3);
+                near("max |q2 − q̄2|", dev(4, std::f64::consts::FRAC_PI_2), 0.246, 2e-3);
+            }
+            "g2_obstacle" => {
+                has("0.1075");
+                near("d_min", d_min, 0.1075, 5e-4);
+            }
+            "g3_manipulability" => {
+                has("1.556");
+                has("0.007");
+                near("mean w", sum.manipulability_mean, 1.556, 1e-3);
+                near("final q2", sum.final_q[4], 0.007, 1e-3);
+                near("min w_a", sum.arm_manipulability_min, 0.0018, 2e-4);
+            }
+            "g3b_manipulability_product" => {
+                has("1.341");
+                has("0.232");
+                near("mean w", sum.manipulability_mean, 1.341, 1e-3);
+                near("mean w_a", sum.arm_manipulability_mean, 0.239, 1e-3);
+                near("min w_a", sum.arm_manipulability_min, 0.232, 1e-3);
+            }
+            "qp_q1_soft" => {
+                has("1e−4");
+                assert!(
+                    sum.tracking_error_final < 1e-6,
+                    "{}: final ‖e‖ {}",
+                    s.name,
+                    sum.tracking_error_final
+                );
+            }
+            "qp_q2_obstacle" => {
+                has("0.1018");
+                near("d_min", d_min, 0.1018, 1e-4);
+                assert!(d_min >= 0.1 && after3 <= 1e-3, "{}: max‖e‖ (t > 3 s) {after3}", s.name);
+            }
+            "qp_q2b_dampers_only" => {
+                has("0.1001");
+                has("4.8e−2");
+                near("d_min", d_min, 0.1001, 1e-4);
+                near("max‖e‖ (t > 3 s)", after3, 0.048, 1e-3);
+            }
+            "qp_q3_manipulability" => {
+                has("1.522");
+                has("0.550");
+                near("mean w", sum.manipulability_mean, 1.522, 1e-3);
+                let q2_min = rows.iter().map(|r| r.q[4]).fold(f64::INFINITY, f64::min);
+                near("min q2", q2_min, 0.550, 1e-3);
+                assert!(after3 <= 1e-3);
+            }
+            "s1_whiteboard_pinv" => {
+                has("decays exponentially");
+                assert!(after <= 2e-4, "{}: pose error after the transient {after}", s.name);
+                assert!(d_min < 0.0, "{}: the base hits the table", s.name);
+            }
+            "s1_whiteboard_qp" => {
+                has("0.0298");
+                has("0.22 m short");
+                near("d_min", d_min, 0.0298, 2e-4);
+                near("final ‖e‖", sum.tracking_error_final, 0.22, 0.01);
+                assert!(sum.min_joint_limit_margin.unwrap() > 0.0, "joint limits hold");
+            }
+            "s2_omni_circle_pinv" | "s2_omni_circle_qp" => {
+                has("10 spheres");
+                let (want, tol) = if s.name.ends_with("pinv") {
+                    (0.128, 1e-3)
+                } else {
+                    (0.108, 1e-3)
+                };
+                near("d_min", d_min, want, tol);
+                // The pose error decays: at most 5 % of its initial value
+                // after the transient.
+                assert!(after <= 0.05 * sum.tracking_error_max, "{}: {after}", s.name);
+            }
+            "d1_parallel" => {
+                has("0.1504");
+                has("1e−9");
+                assert!(sum.tracking_error_max <= 1e-9);
+                let lateral = rows
+                    .iter()
+                    .map(|r| r.reference_lateral_velocity.unwrap().abs())
+                    .fold(0.0, f64::max);
+                assert!(lateral < 1e-9, "ν_r,y ≡ 0: {lateral}");
+                let (dp, dth) = platform_offsets(&s, &rows, 10.0);
+                assert!(dp <= 0.1504 && dth <= 0.04, "{}: {dp} {dth}", s.name);
+            }
+            "d2_facing" => {
+                has("0.62 m/s");
+                has("1e−8");
+                assert!(sum.tracking_error_max <= 1e-8);
+                near("peak |v|", peak(0), 0.62, 0.01);
+                near("peak |ω|", peak(1), 1.25, 0.01);
+                let (dp, dth) = platform_offsets(&s, &rows, 10.0);
+                assert!(dp <= 0.1504 && dth <= 0.3 + 1e-4, "{}: {dp} {dth}", s.name);
+                let sin_min = rows.iter().map(|r| r.q[4].sin().abs()).fold(f64::INFINITY, f64::min);
+                near("min |sin q2|", sin_min, 0.88, 0.01);
+            }
+            "d2_scale_a" | "d2_scale_b" => {
+                let (bound, v, w) = if s.name.ends_with('a') {
+                    (0.1001, 0.93, 1.87)
+                } else {
+                    (0.0500, 1.87, 3.75)
+                };
+                has(&format!("({bound:.4} m)"));
+                let (dp, _) = platform_offsets(&s, &rows, 10.0);
+                assert!(dp <= bound + 1e-4, "{}: ‖p − p_r‖ {dp}", s.name);
+                near("peak |v|", peak(0), v, 0.01);
+                near("peak |ω|", peak(1), w, 0.01);
+            }
+            "s3_sideways_decomposed" => {
+                has("e^(−2t)");
+                assert!(sum.tracking_error_final < 1e-12 && sum.tracking_error_max < 0.021);
+                let (dp, _) = platform_offsets(&s, &rows, 10.0);
+                assert!(
+                    dp <= 0.15 * (1.0f64 + 0.3 * 0.3 / 16.0).sqrt() + 1e-4,
+                    "{}: {dp}",
+                    s.name
+                );
+            }
+            other => panic!("{other}: a shipped scenario without a stated outcome in this test"),
+        }
+        assert!(sum.nonholonomic_residual_max < 1e-3, "{}: slip", s.name);
+        n += 1;
+    }
+    assert!(n >= 20, "only {n} scenario files found");
+}
+
 #[test]
 fn every_scenario_file_runs_and_its_summary_is_sane() {
     let mut n = 0;
