@@ -245,7 +245,19 @@ const MUTATIONS: &[Mutation] = &[
         "robots/urdf/frankie.urdf",
         "<limit lower=\"-2.8973\" upper=\"2.8973\" effort=\"87\" velocity=\"2.175\"/>",
         "",
-        "has no <limit>",
+        "joint 'panda_joint1' (revolute) has no <limit>",
+    ),
+    (
+        "robots/urdf/frankie.urdf",
+        "<origin xyz=\"0 0 0.333\"",
+        "<origin xyz=\"nan 0 0.333\"",
+        "joint 'panda_joint1': <origin",
+    ),
+    (
+        "robots/urdf/frankie.urdf",
+        "<origin xyz=\"0 0 0.333\"",
+        "<origin xyz=\"0 0 1e308\"",
+        "joint 'panda_joint1': <origin",
     ),
     (
         "robots/urdf/frankie.urdf",
