@@ -449,6 +449,14 @@ fn simulate_impl(
             };
             return Ok(SimOutcome { rows, error: Some(e) });
         }
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            let e = Error::NonFinite {
+                what: format!("controller state after the step from t = {t} s"),
+                index: i,
+                value: x[i],
+            };
+            return Ok(SimOutcome { rows, error: Some(e) });
+        }
         q.copy_from_slice(&qn);
         last_residual = residual(&robot, &q_prev, &q, dt);
     }

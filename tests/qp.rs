@@ -699,9 +699,49 @@ fn bad_qp_settings_are_rejected() {
         max_rows: None,
     });
     cases.push(("dampers without obstacles", s));
+    let ball = || {
+        vec![Obstacle::new(
+            "ball",
+            ObstacleShape::Ball { radius: 0.1 },
+            tandem::math::transform_from_xyz_rpy([2.0, 0.0, 0.0], [0.0; 3]),
+        )]
+    };
+    let mut with_obstacles: Vec<(&str, QpSettings, &str)> = vec![];
+    let damper = ObstacleDamper {
+        influence: 0.3,
+        stopping: 0.1,
+        gain: 1.0,
+        max_rows: None,
+    };
+    let mut s = QpSettings::for_robot(&robot);
+    s.obstacles = Some(ObstacleDamper {
+        max_rows: Some(0),
+        ..damper
+    });
+    with_obstacles.push(("no obstacle rows", s, "max_rows"));
+    let mut s = QpSettings::for_robot(&robot);
+    s.obstacles = Some(ObstacleDamper {
+        stopping: -0.1,
+        ..damper
+    });
+    with_obstacles.push(("negative stopping distance", s, "obstacle_dampers"));
+    let mut s = QpSettings::for_robot(&robot);
+    let mut j = QpSettings::joint_damper(&robot, 0.3, 0.05, 1.0);
+    j.min[1] = 2.9;
+    j.max[1] = 2.8;
+    s.joint_limits = Some(j.clone());
+    with_obstacles.push(("q_min > q_max", s, "q_min[1]"));
+    let mut s = QpSettings::for_robot(&robot);
+    j.min[1] = f64::NAN;
+    s.joint_limits = Some(j);
+    with_obstacles.push(("NaN limit", s, "q_min[1]"));
     for (what, s) in cases {
         let err = QpController::new(&robot, task.clone(), line_reference(), vec![], vec![], s).err();
         assert!(err.is_some(), "{what}: accepted");
+    }
+    for (what, s, field) in with_obstacles {
+        let err = QpController::new(&robot, task.clone(), line_reference(), vec![], ball(), s).unwrap_err();
+        assert!(err.to_string().contains(field), "{what}: {err}");
     }
 }
 

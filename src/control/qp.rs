@@ -325,14 +325,25 @@ impl QpSettings {
             }
             len("controller.joint_limits.q_min", &j.min, robot.arm().dof())?;
             len("controller.joint_limits.q_max", &j.max, robot.arm().dof())?;
+            for (a, (lo, hi)) in j.min.iter().zip(&j.max).enumerate() {
+                if lo.is_nan() || hi.is_nan() || lo >= hi || *lo == f64::INFINITY || *hi == f64::NEG_INFINITY {
+                    return Err(Error::param(
+                        format!("controller.joint_limits.q_min[{a}]"),
+                        format!("need q_min < q_max (±inf = none), got [{lo}, {hi}]"),
+                    ));
+                }
+            }
         }
         if let Some(o) = &self.obstacles {
             pos("controller.obstacle_dampers.gain", o.gain)?;
-            if !(o.influence > o.stopping && o.influence.is_finite() && o.stopping.is_finite()) {
+            if !(o.influence > o.stopping && o.influence.is_finite() && o.stopping >= 0.0) {
                 return Err(Error::param(
                     "controller.obstacle_dampers",
-                    format!("need stopping < influence, got {} and {}", o.stopping, o.influence),
+                    format!("need 0 ≤ stopping < influence, got {} and {}", o.stopping, o.influence),
                 ));
+            }
+            if o.max_rows == Some(0) {
+                return Err(Error::param("controller.obstacle_dampers.max_rows", "must be ≥ 1"));
             }
         }
         if let Some(a) = &self.acceleration {
