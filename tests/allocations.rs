@@ -166,33 +166,6 @@ fn clarabel_allocations_per_solve() -> usize {
     (allocations() - b0) / 100
 }
 
-/// The paper's blackboard line over 2 s with the hard task: the velocity
-/// bounds make the hard QP infeasible for most of the run, so the soft
-/// fallback runs.
-const HARD_SATURATED: &str = r#"
-name = "hard_saturated"
-robot = "robots/pmm2r.toml"
-[initial]
-q = [0.0, 0.0, 0.0, 0.7853981633974483, 1.5707963267948966]
-[task]
-kind = "planar_position"
-gain = 2.0
-[trajectory]
-kind = "line"
-start = [0.2, 0.8, 0.0]
-end = [3.2, 0.8, 0.0]
-duration = 2.0
-time_law = "quintic"
-[controller]
-kind = "qp"
-task = "hard"
-acceleration_max = 3.0
-[simulation]
-dt = 0.01
-duration = 4.0
-integrator = "rk4"
-"#;
-
 #[test]
 fn qp_control_cycle_allocations() {
     use tandem::control::{Backend, ControlStatus, Controller};
@@ -201,7 +174,10 @@ fn qp_control_cycle_allocations() {
     assert!(per_solve <= 2, "a bare Clarabel solve allocates {per_solve} times");
     let dir = problems_dir().join("..");
     let q2 = Scenario::from_file(dir.join("qp_q2_obstacle.toml")).unwrap();
-    let saturated = Scenario::from_toml_str(HARD_SATURATED, &dir, &dir.join("hard_saturated.toml"), "x").unwrap();
+    // The saturated hard task (its hard QP is infeasible most of the run),
+    // with an acceleration limit.
+    let mut saturated = inline_scenario(HARD_SATURATED);
+    saturated.controller.acceleration_max = Some(tandem::problem::Gain::Scalar(3.0));
     // (allocations, Clarabel solves, fallback cycles) over a run that
     // evaluates the law `stages` times per step (4: as RK4 does) and commits
     // once per step.

@@ -270,3 +270,76 @@ pub fn drive(
         q.copy_from_slice(&next);
     }
 }
+
+/// The paper's blackboard line over 2 s instead of 20 s with the hard task
+/// and the velocity bounds only: the bounds make the hard QP infeasible.
+pub const HARD_SATURATED: &str = r#"
+name = "hard_saturated"
+robot = "robots/pmm2r.toml"
+[initial]
+q = [0.0, 0.0, 0.0, 0.7853981633974483, 1.5707963267948966]
+[task]
+kind = "planar_position"
+gain = 2.0
+[trajectory]
+kind = "line"
+start = [0.2, 0.8, 0.0]
+end = [3.2, 0.8, 0.0]
+duration = 2.0
+time_law = "quintic"
+[controller]
+kind = "qp"
+task = "hard"
+[simulation]
+dt = 0.01
+duration = 4.0
+integrator = "zoh"
+"#;
+
+/// A soft planar task whose start overlaps an obstacle (the platform disc
+/// of radius 0.25 m around a post of radius 0.1 m at 0.15 m), with joint
+/// and obstacle dampers.
+pub const OVERLAPPING_START: &str = r#"
+name = "overlapping_start"
+robot = "robots/pmm2r.toml"
+[initial]
+q = [0.0, 0.0, 0.0, 0.7853981633974483, 1.5707963267948966]
+[task]
+kind = "planar_position"
+gain = 2.0
+[trajectory]
+kind = "line"
+start = [0.2, 0.8, 0.0]
+end = [3.2, 0.8, 0.0]
+duration = 20.0
+time_law = "quintic"
+[controller]
+kind = "qp"
+task = "soft"
+[controller.joint_limits]
+influence = 0.3
+stopping = 0.05
+gain = 1.0
+q_min = [-3.141592653589793, 0.3]
+q_max = [3.141592653589793, 2.8]
+[controller.obstacle_dampers]
+influence = 0.3
+stopping = 0.1
+gain = 1.0
+[simulation]
+dt = 0.01
+duration = 6.0
+integrator = "zoh"
+[[obstacles]]
+name = "post"
+shape = "cylinder"
+radius = 0.1
+height = 1.0
+xyz = [0.15, -0.1, 0.0]
+"#;
+
+/// A scenario from TOML text, with paths relative to `problems/`.
+pub fn inline_scenario(text: &str) -> tandem::problem::Scenario {
+    let dir = problems_dir().join("..");
+    tandem::problem::Scenario::from_toml_str(text, &dir, &dir.join("inline.toml"), "inline").unwrap()
+}
