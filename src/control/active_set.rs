@@ -28,7 +28,16 @@
 //!   span of the active normals and no active multiplier can decrease, the
 //!   multipliers `y = (−r, 1)` are a Farkas certificate (`Σ y_j n_j = 0`,
 //!   `Σ y_j d_j > 0` with y ≥ 0 on the inequality rows). The certificate is
-//!   checked on the data before [`Outcome::Infeasible`] is returned.
+//!   checked on the data before [`Outcome::Infeasible`] is returned. When
+//!   instead `Σ y_j d_j` is zero up to that check's tolerance, the row is
+//!   implied by the active rows and its violation is their rounding: the
+//!   row is set aside (until the active set next loses a row) rather than
+//!   reported as an unconfirmed infeasibility.
+//!
+//! When no row is violated, x and the multipliers get one step of
+//! iterative refinement on the active set and the rows are checked again
+//! (a row may hold only by the rounding of x); the answer is what holds
+//! after a refinement.
 //!
 //! In floating point a cap on the iterations guards against cycling on
 //! degenerate problems; reaching it returns [`Outcome::Failed`]. Whatever
@@ -39,7 +48,8 @@
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Outcome {
     /// Every included row holds (to [`DualActiveSet::ROW_TOLERANCE`],
-    /// normalised) and every inequality multiplier is ≥ 0: x is the
+    /// normalised, or, for a row implied by the active rows, to the Farkas
+    /// check's tolerance) and every inequality multiplier is ≥ 0: x is the
     /// minimiser.
     Optimal,
     /// The rows cannot all hold: a Farkas certificate was found and checked.
@@ -63,6 +73,20 @@ pub enum FailReason {
     UnconfirmedInfeasibility,
     /// More rows or variables than the solver was built for.
     Capacity,
+}
+
+/// What [`DualActiveSet::confirm_infeasible`] found for a dependent row
+/// that no active multiplier can make room for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Verdict {
+    /// The Farkas certificate holds: the rows cannot all hold.
+    Infeasible,
+    /// The row's normal is the combination of the active normals, and so
+    /// (up to the certificate's tolerance) is its right-hand side: the row
+    /// holds wherever the active rows do.
+    Consistent,
+    /// The normal is not numerically the combination.
+    Unconfirmed,
 }
 
 /// Which constraint an active-set entry is.
@@ -94,6 +118,10 @@ pub struct DualActiveSet {
     entries: Vec<Entry>,
     mult: Vec<f64>,
     in_active: Vec<bool>,
+    /// Inequality rows set aside since the last removal: dependent on the
+    /// active rows and implied by them up to rounding (see
+    /// [`Verdict::Consistent`]).
+    set_aside: Vec<bool>,
     row_norm: Vec<f64>,
     lambda: Vec<f64>,
     nu: Vec<f64>,
@@ -127,6 +155,7 @@ impl DualActiveSet {
             entries: Vec::with_capacity(n),
             mult: Vec::with_capacity(n + 1),
             in_active: vec![false; max_inequalities],
+            set_aside: vec![false; max_inequalities],
             row_norm: vec![0.0; max_inequalities],
             lambda: vec![0.0; max_inequalities],
             nu: vec![0.0; max_equalities],
@@ -203,6 +232,7 @@ impl DualActiveSet {
         self.lambda[..m_i].iter_mut().for_each(|v| *v = 0.0);
         self.nu[..m_e].iter_mut().for_each(|v| *v = 0.0);
         self.in_active[..m_i].iter_mut().for_each(|v| *v = false);
+        self.set_aside[..m_i].iter_mut().for_each(|v| *v = false);
         if !(hess.iter().all(|v| v.is_finite())
             && f.iter().all(|v| v.is_finite())
             && a.iter().all(|v| v.is_finite())
@@ -236,6 +266,8 @@ impl DualActiveSet {
         }
         let cap = 4 * (n + m_i + m_e) + 20;
         let mut next_eq = 0;
+        // Whether x has been refined since the last addition.
+        let mut refined = false;
         loop {
             // Step 1: the next row to add.
             let (entry, mut slack) = if next_eq < m_e {
@@ -249,7 +281,7 @@ impl DualActiveSet {
                 let mut best: Option<(usize, f64)> = None;
                 for r in 0..m_i {
                     let norm = self.row_norm[r];
-                    if !included(r) || self.in_active[r] || norm == 0.0 || h[r] == f64::INFINITY {
+                    if !included(r) || self.in_active[r] || self.set_aside[r] || norm == 0.0 || h[r] == f64::INFINITY {
                         continue;
                     }
                     let v = dot(&g[r * n..(r + 1) * n], &self.x) - h[r];
@@ -260,7 +292,14 @@ impl DualActiveSet {
                     }
                 }
                 match best {
-                    None => break,
+                    None if refined => break,
+                    None => {
+                        // Every row holds: refine x on the active set, and
+                        // look again (a row may hold only by x's rounding).
+                        self.refine(hess, f, a, b, g, h);
+                        refined = true;
+                        continue;
+                    }
                     Some((r, _)) => (Entry::Inequality(r), h[r] - dot(&g[r * n..(r + 1) * n], &self.x)),
                 }
             };
@@ -312,7 +351,19 @@ impl DualActiveSet {
                         // A dependent equality row that already holds.
                         break;
                     }
-                    return self.confirm_infeasible(entry, a, b, g, h);
+                    match (self.confirm_infeasible(entry, a, b, g, h), entry) {
+                        (Verdict::Infeasible, _) => return Outcome::Infeasible,
+                        (Verdict::Consistent, Entry::Inequality(r)) => {
+                            // Implied by the active rows: its violation is
+                            // their rounding (e.g. a row through the only
+                            // feasible point, off by 10⁻¹⁰ after an
+                            // ill-conditioned equality solve). Set aside
+                            // until the active set loses a row.
+                            self.set_aside[r] = true;
+                            break;
+                        }
+                        _ => return Outcome::Failed(FailReason::UnconfirmedInfeasibility),
+                    }
                 }
                 let t = t1.min(t2);
                 if !t.is_finite() {
@@ -330,10 +381,13 @@ impl DualActiveSet {
                 slack = dot(&self.normal, &self.x) - self.normal_rhs(entry, b, h);
                 if t2 <= t1 {
                     self.add(entry, t_total);
+                    refined = false;
                     break;
                 }
                 let k = leave.expect("a finite partial step has a leaving row");
                 self.drop_entry(k);
+                // What the set-aside rows were implied by may be gone.
+                self.set_aside[..m_i].iter_mut().for_each(|v| *v = false);
             }
         }
         if !self.x.iter().all(|v| v.is_finite()) {
@@ -346,6 +400,65 @@ impl DualActiveSet {
             }
         }
         Outcome::Optimal
+    }
+
+    /// One step of iterative refinement of x and the multipliers on the
+    /// current active set. With N the active normals (`nᵀx ≥ d` form), the
+    /// equality-constrained minimiser satisfies `Hx + f = N u`, `Nᵀx = d`;
+    /// from the residuals of the current x the correction is
+    /// `δx = −J₂J₂ᵀ(Hx + f) + J₁R⁻ᵀ(d − Nᵀx)`, and then
+    /// `u = R⁻¹J₁ᵀ(Hx + f)` (as `J₁ᵀN = R`, `J₂ᵀN = 0`).
+    ///
+    /// x is built as −J Jᵀf plus steps along `z = J₂J₂ᵀn`, whose rounding
+    /// lies in any direction, stiff ones included: with an ill-conditioned
+    /// H (κ ~ 10⁹, the soft task's) that left x 5·10⁻⁷ (relative) from the
+    /// minimiser and `Hx + f` off the span of the active normals by 6·10⁻⁸
+    /// of its size, above the certificate's 10⁻⁸. No allocation.
+    #[allow(clippy::too_many_arguments)]
+    fn refine(&mut self, hess: &[f64], f: &[f64], a: &[f64], b: &[f64], g: &[f64], h: &[f64]) {
+        let n = self.n;
+        let q = self.entries.len();
+        let gradient = |s: &Self, i: usize| f[i] + (0..n).map(|k| hess[i * n + k] * s.x[k]).sum::<f64>();
+        for i in 0..n {
+            self.z[i] = gradient(self, i);
+        }
+        // Constraint residuals c_k = d_k − n_kᵀx, then w = R⁻ᵀc (forward
+        // substitution; Rᵀ is lower triangular), in `dir`.
+        for k in 0..q {
+            let e = self.entries[k];
+            self.load_normal(e, a, g);
+            self.dir[k] = self.normal_rhs(e, b, h) - dot(&self.normal, &self.x);
+        }
+        for k in 0..q {
+            let mut v = self.dir[k];
+            for i in 0..k {
+                v -= self.r[i * n + k] * self.dir[i];
+            }
+            self.dir[k] = v / self.r[k * n + k];
+        }
+        // d₂ = J₂ᵀ(Hx + f).
+        for k in q..n {
+            self.d[k] = (0..n).map(|i| self.j[i * n + k] * self.z[i]).sum();
+        }
+        for i in 0..n {
+            let from_null: f64 = (q..n).map(|k| self.j[i * n + k] * self.d[k]).sum();
+            let from_rows: f64 = (0..q).map(|k| self.j[i * n + k] * self.dir[k]).sum();
+            self.x[i] += from_rows - from_null;
+        }
+        // u = R⁻¹J₁ᵀ(Hx + f) at the refined x (back substitution).
+        for i in 0..n {
+            self.z[i] = gradient(self, i);
+        }
+        for k in 0..q {
+            self.d[k] = (0..n).map(|i| self.j[i * n + k] * self.z[i]).sum();
+        }
+        for i in (0..q).rev() {
+            let mut v = self.d[i];
+            for k in i + 1..q {
+                v -= self.r[i * n + k] * self.mult[k];
+            }
+            self.mult[i] = v / self.r[i * n + i];
+        }
     }
 
     /// H = LLᵀ and J = L⁻ᵀ. False when H is not positive definite.
@@ -483,8 +596,10 @@ impl DualActiveSet {
 
     /// Checks the Farkas certificate `y = (−r, 1)` of an infeasible row:
     /// `‖Σ y_j n_j‖∞` small against `Σ |y_j| ‖n_j‖∞` and `Σ y_j d_j > 0`
-    /// clearly; `dir` holds r for the active entries.
-    fn confirm_infeasible(&mut self, p: Entry, a: &[f64], b: &[f64], g: &[f64], h: &[f64]) -> Outcome {
+    /// clearly; `dir` holds r for the active entries. With the residual
+    /// small but the gap not clearly positive the row is implied by the
+    /// active rows up to rounding ([`Verdict::Consistent`]).
+    fn confirm_infeasible(&mut self, p: Entry, a: &[f64], b: &[f64], g: &[f64], h: &[f64]) -> Verdict {
         let n = self.n;
         let q = self.entries.len();
         // Residual n_p − Σ r_k n_k, into z; scale Σ |y| ‖n‖∞.
@@ -504,10 +619,12 @@ impl DualActiveSet {
             gap_scale += (rk * dk).abs();
         }
         let residual = self.z.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        if residual <= 1e-9 * scale && gap > 1e-9 * (1.0 + gap_scale) {
-            Outcome::Infeasible
+        if residual > 1e-9 * scale {
+            Verdict::Unconfirmed
+        } else if gap > 1e-9 * (1.0 + gap_scale) {
+            Verdict::Infeasible
         } else {
-            Outcome::Failed(FailReason::UnconfirmedInfeasibility)
+            Verdict::Consistent
         }
     }
 }
