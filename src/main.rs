@@ -179,6 +179,14 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // A closed stdout (`tandem robots | head -1`) ends the process quietly,
+    // as for other command-line tools, instead of a panic in println!.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any
+    // thread is started; no handler is installed.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         None => {
@@ -305,7 +313,7 @@ fn stress(
                 serde_json::from_str(&text).map_err(|e| format!("{}: not a stress report: {e}", p.display()))?;
             reports.push(r);
         }
-        let report = StressReport::merge(reports);
+        let report = StressReport::merge(reports)?;
         print!("{}", report.table());
         write_report(&report, &out)?;
         return verdict(&report);
@@ -566,6 +574,7 @@ fn compare(problem: &str, out: Option<std::path::PathBuf>, force: bool) -> Resul
     for w in &scenario.warnings {
         eprintln!("warning: {w}");
     }
+    tandem::report::check_comparable(&scenario)?;
     let dir = out.unwrap_or_else(|| tandem::report::default_out_dir(&scenario.name, "-compare"));
     tandem::report::prepare_out_dir(&dir, tandem::report::COMPARE_FILES, force)?;
     let report = tandem::report::compare_to_dir(&scenario, &dir)?;

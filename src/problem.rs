@@ -818,6 +818,46 @@ fn check_controller_keys(c: &ControllerSpec) -> Result<()> {
             ));
         }
     }
+    // Keys that a mode of the same kind ignores.
+    let inverse = c.pseudo_inverse.unwrap_or_default();
+    let modes: [(&str, bool, &str); 5] = [
+        (
+            "damping",
+            c.damping.is_some() && inverse != PinvKind::Damped,
+            "applies only with pseudo_inverse = \"damped\"",
+        ),
+        (
+            "eps_sigma",
+            c.eps_sigma.is_some() && inverse != PinvKind::Adaptive,
+            "applies only with pseudo_inverse = \"adaptive\"",
+        ),
+        (
+            "mu_max",
+            c.mu_max.is_some() && inverse != PinvKind::Adaptive,
+            "applies only with pseudo_inverse = \"adaptive\"",
+        ),
+        (
+            "eps1",
+            c.eps1.is_some() && c.platform_tracker.unwrap_or_default() != TrackerKind::Transverse,
+            "applies only with platform_tracker = \"transverse\"",
+        ),
+        (
+            "eps2",
+            c.eps2.is_some() && c.platform_tracker.unwrap_or_default() != TrackerKind::Transverse,
+            "applies only with platform_tracker = \"transverse\"",
+        ),
+    ];
+    if let Some((name, _, why)) = modes.iter().find(|(_, bad, _)| *bad) {
+        return Err(Error::param(format!("controller.{name}"), *why));
+    }
+    if let Some(t) = c.solver.as_ref().and_then(|s| s.tolerance)
+        && !(t.is_finite() && t > 0.0)
+    {
+        return Err(Error::param(
+            "controller.solver.tolerance",
+            format!("must be positive and finite, got {t}"),
+        ));
+    }
     Ok(())
 }
 

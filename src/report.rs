@@ -85,12 +85,23 @@ pub fn prepare_out_dir(dir: &Path, files: &[&str], force: bool) -> Result<()> {
     if non_empty {
         for f in files {
             let p = dir.join(f);
-            let r = if p.is_dir() {
-                std::fs::remove_dir_all(&p)
-            } else if p.exists() {
-                std::fs::remove_file(&p)
-            } else {
-                Ok(())
+            // symlink_metadata: a link (dangling or not) is removed itself,
+            // never written through. An entry named like a file (with an
+            // extension) that is a folder is refused, not deleted; the
+            // sub-folders a command writes (no extension) are replaced.
+            let r = match std::fs::symlink_metadata(&p) {
+                Err(_) => Ok(()),
+                Ok(m) if m.file_type().is_symlink() || m.is_file() => std::fs::remove_file(&p),
+                Ok(_) if f.contains('.') => {
+                    return Err(Error::Write {
+                        path: p.clone(),
+                        source: std::io::Error::new(
+                            std::io::ErrorKind::AlreadyExists,
+                            "is a folder where the command writes a file; move it away",
+                        ),
+                    });
+                }
+                Ok(_) => std::fs::remove_dir_all(&p),
             };
             r.map_err(write_err(&p))?;
         }
@@ -377,12 +388,25 @@ fn outcome_cell(r: &RunReport) -> String {
     }
 }
 
+/// A comparison takes a scenario of kind `pinv` or `qp`: a decomposed
+/// scenario's settings have no counterpart in either law.
+pub fn check_comparable(scenario: &Scenario) -> Result<()> {
+    if scenario.controller.kind == crate::problem::ControllerKind::Decomposed {
+        return Err(Error::param(
+            "controller.kind",
+            "compare runs the pseudo-inverse law against the QP on one scenario: give a scenario of kind \"pinv\" or \"qp\" (the decomposition's settings would be dropped)",
+        ));
+    }
+    Ok(())
+}
+
 /// Runs the scenario with the pseudo-inverse and with the QP controller and
 /// writes `pinv/`, `qp/` (each as [`run_to_dir`]), `comparison.md`,
 /// `comparison.json` and `comparison.svg`. A side that stopped early or
 /// failed is said so in the table (`run` row) and in `comparison.json`
 /// (its summary's `error`); [`Comparison::failed`] tells the caller.
 pub fn compare_to_dir(scenario: &Scenario, out_dir: &Path) -> Result<Comparison> {
+    check_comparable(scenario)?;
     let mut pinv = scenario.pinv_controller()?;
     let mut qp = scenario.qp_controller()?;
     let stopping = qp.settings().obstacles.map_or(0.0, |o| o.stopping);

@@ -52,6 +52,12 @@ pub const DIVERGENCE_Q_MAX: f64 = 1e6;
 /// A run is diverging when ‖e‖ exceeds this factor times max(‖e(0)‖, 1).
 pub const DIVERGENCE_ERROR_FACTOR: f64 = 10.0;
 
+/// Bound on every command component |u_i| (m/s or rad/s) beyond which a run
+/// is diverging: no wheeled platform or arm joint moves at 1 km/s or
+/// 1000 rad/s, and a law that asks for it (a near-singular exact inverse,
+/// an unbounded null-space term) has left its domain.
+pub const DIVERGENCE_U_MAX: f64 = 1e3;
+
 /// A run that ends with this much time (s) of consecutive safe stops failed.
 pub const PERSISTENT_STOP_TIME: f64 = 1.0;
 
@@ -270,6 +276,16 @@ fn row_failure(row: &LogRow, e0: f64) -> Option<String> {
     if let Some((i, v)) = row.q.iter().enumerate().find(|(_, v)| v.abs() > DIVERGENCE_Q_MAX) {
         return Some(format!(
             "diverging: |q[{i}]| = {v:e} exceeds {DIVERGENCE_Q_MAX:e} (m or rad)"
+        ));
+    }
+    if let Some((i, v)) = row
+        .u
+        .iter()
+        .enumerate()
+        .find(|(_, v)| v.is_nan() || v.abs() > DIVERGENCE_U_MAX)
+    {
+        return Some(format!(
+            "diverging: the command |u[{i}]| = {v:e} exceeds {DIVERGENCE_U_MAX:e} (m/s or rad/s)"
         ));
     }
     let bound = DIVERGENCE_ERROR_FACTOR * e0.max(1.0);

@@ -754,7 +754,8 @@ pub struct CampaignOptions {
     pub seed: u64,
     /// `(k, n)`: run only the runs `i` with `i mod n = k` (0 ≤ k < n).
     pub shard: (usize, usize),
-    /// Worker threads (0: all cores).
+    /// Worker threads (0: all cores; at most the number of runs and 4 per
+    /// core).
     pub jobs: usize,
 }
 
@@ -846,10 +847,27 @@ impl StressReport {
         self.worst = kept;
     }
 
-    /// Combines shard reports (of the same or of different campaigns).
-    pub fn merge(reports: impl IntoIterator<Item = StressReport>) -> StressReport {
+    /// Combines shard reports (of the same or of different campaigns). The
+    /// same shard of the same campaign (robot, seed, `k/n`) twice is an
+    /// error: its runs would count twice.
+    pub fn merge(reports: impl IntoIterator<Item = StressReport>) -> Result<StressReport> {
         let mut out = StressReport::default();
+        let mut seen: Vec<(Vec<String>, Vec<u64>, String)> = Vec::new();
         for r in reports {
+            for shard in &r.shards {
+                let key = (r.robots.clone(), r.seeds.clone(), shard.clone());
+                if seen.contains(&key) {
+                    return Err(Error::param(
+                        "--merge",
+                        format!(
+                            "shard {shard} of the campaign with seed {:?} on {} is given twice",
+                            r.seeds,
+                            r.robots.join(", ")
+                        ),
+                    ));
+                }
+                seen.push(key);
+            }
             for x in r.robots {
                 if !out.robots.contains(&x) {
                     out.robots.push(x);
@@ -880,7 +898,7 @@ impl StressReport {
             out.stopped.extend(r.stopped);
         }
         out.prune();
-        out
+        Ok(out)
     }
 
     /// No violation, panic, build error or non-finite command.
@@ -956,11 +974,14 @@ pub fn run_campaign(robot: &StressRobot, opts: &CampaignOptions) -> Result<Stres
             })
             .collect()
     };
+    // More threads than runs, or than a few per core, only cost memory.
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let jobs = opts.jobs.min(indices.len().max(1)).min(4 * cores);
     let results = if opts.jobs == 0 {
         work()
     } else {
         rayon::ThreadPoolBuilder::new()
-            .num_threads(opts.jobs)
+            .num_threads(jobs)
             .build()
             .map_err(|e| Error::param("--jobs", e.to_string()))?
             .install(work)

@@ -395,7 +395,13 @@ fn a_failed_run_is_a_failure() {
     assert!((json["error_time"].as_f64().unwrap() - step as f64 * 0.01).abs() < 1e-9);
     let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
     assert_eq!(csv.lines().count(), step + 2, "every row up to the failing one is kept");
-    assert!(json["tracking_error_max"].as_f64().unwrap() > 10.0);
+    // Caught by the first of the divergence rules that trips: the command
+    // (|u| > 1e3) or the error (‖e‖ > 10 × max(‖e(0)‖, 1)).
+    let e_max = json["tracking_error_max"].as_f64().unwrap();
+    assert!(
+        e_max > 10.0 || json["error"].as_str().unwrap().contains("command"),
+        "{json}"
+    );
 
     // The facing heading's singular point on the path: the EE reference of
     // D2 crosses the point (1.2, 0.8) at t = 20 s. Inside the excluded disc

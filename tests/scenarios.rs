@@ -440,12 +440,16 @@ fn an_overflowing_law_falls_back_to_a_safe_stop() {
     let mut s = load(&g0_text()).unwrap();
     s.task = tandem::task::Task::new(s.task.rows(), &[1e300], 1e300).unwrap();
     let mut c = s.controller().unwrap();
+    // The simulator stops such a run at its first command (|u| > 1e3 is a
+    // divergence, below); at a state whose error makes b = W·e overflow the
+    // law itself gives a safe stop, u = 0, not NaN.
+    let q_far = [1e300, -1e300, 0.0, 0.785, 1.57];
+    let cmd = c.control(&q_far, 0.0).unwrap();
+    assert_eq!(cmd.status.name(), "safe_stop");
+    assert!(cmd.u.iter().all(|v| *v == 0.0), "{:?}", cmd.u);
     let mut m = s.monitor().unwrap();
-    let mut settings = s.simulation;
-    settings.duration = 0.05;
-    let out = tandem::sim::simulate(c.as_mut(), &mut m, &s.q0, &settings, &mut |_| {}).unwrap();
-    assert!(out.rows.iter().any(|r| r.status == "safe_stop"));
-    assert!(out.rows.iter().all(|r| r.u.iter().all(|v| v.is_finite())));
+    let out = tandem::sim::simulate(c.as_mut(), &mut m, &s.q0, &s.simulation, &mut |_| {}).unwrap();
+    assert!(out.error.unwrap().to_string().contains("command"));
 }
 
 #[test]

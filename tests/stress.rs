@@ -35,7 +35,7 @@ fn campaign_of_random_closed_loops_finds_no_violation() {
         );
         reports.push(report);
     }
-    let all = StressReport::merge(reports);
+    let all = StressReport::merge(reports).unwrap();
     assert_eq!(all.runs, 4 * RUNS);
     assert!(all.clean());
     // The campaign exercises what it claims to: certified QP cycles, the
@@ -177,6 +177,14 @@ fn stress_command_shards_merge_and_replay() {
         merged_dir.to_str().unwrap(),
     ]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // The same shard twice would count its runs twice.
+    let twice = run(&[
+        "stress",
+        "--merge",
+        files[0].to_str().unwrap(),
+        files[0].to_str().unwrap(),
+    ]);
+    assert!(!twice.status.success() && String::from_utf8_lossy(&twice.stderr).contains("twice"));
     let merged: StressReport =
         serde_json::from_str(&std::fs::read_to_string(merged_dir.join("stress.json")).unwrap()).unwrap();
     // The two shards are the 30-run campaign, run in one piece here.
