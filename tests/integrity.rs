@@ -263,7 +263,25 @@ const MUTATIONS: &[Mutation] = &[
         "robots/urdf/frankie.urdf",
         "velocity=\"2.61\"",
         "velocity=\"-2.61\"",
-        "must be ≥ 0",
+        "must be finite and ≥ 0",
+    ),
+    (
+        "robots/urdf/frankie.urdf",
+        "velocity=\"2.61\"",
+        "velocity=\"inf\"",
+        "must be finite and ≥ 0",
+    ),
+    (
+        "robots/urdf/frankie.urdf",
+        "<limit lower=\"-2.8973\" upper=\"2.8973\" effort=\"87\"",
+        "<limit lower=\"-inf\" upper=\"2.8973\" effort=\"87\"",
+        "needs finite lower < upper",
+    ),
+    (
+        "robots/urdf/frankie.urdf",
+        "<limit lower=\"-2.8973\" upper=\"2.8973\" effort=\"87\"",
+        "<limit lower=\"-2.8973\" upper=\"2.8973\" effort=\"nan\"",
+        "effort=\"NaN\"> must be finite",
     ),
     (
         "robots/urdf/frankie.urdf",

@@ -179,15 +179,23 @@ fn from_urdf_robot(
                 format!("{:?}", j.joint_type).to_lowercase()
             )));
         }
-        if lim.velocity.is_nan() || lim.velocity < 0.0 {
+        // URDF limits are numbers: a limit is unbounded only by leaving it
+        // out of a continuous joint or writing velocity = 0, never inf/NaN.
+        if !(lim.velocity.is_finite() && lim.velocity >= 0.0) {
             return Err(urdf_err(format!(
-                "joint '{}': <limit velocity=\"{}\"> must be ≥ 0",
+                "joint '{}': <limit velocity=\"{}\"> must be finite and ≥ 0",
                 j.name, lim.velocity
             )));
         }
-        if !continuous && (lim.lower.is_nan() || lim.upper.is_nan() || lim.lower >= lim.upper) {
+        if !lim.effort.is_finite() {
             return Err(urdf_err(format!(
-                "joint '{}': <limit lower=\"{}\" upper=\"{}\"> needs lower < upper",
+                "joint '{}': <limit effort=\"{}\"> must be finite",
+                j.name, lim.effort
+            )));
+        }
+        if !continuous && !(lim.lower.is_finite() && lim.upper.is_finite() && lim.lower < lim.upper) {
+            return Err(urdf_err(format!(
+                "joint '{}': <limit lower=\"{}\" upper=\"{}\"> needs finite lower < upper",
                 j.name, lim.lower, lim.upper
             )));
         }
