@@ -283,3 +283,41 @@ fn d2_scale_bounds_shrink_and_velocities_grow() {
         "bounds shrink with ε"
     );
 }
+
+#[test]
+fn a_tangent_heading_has_a_finite_rate_where_the_line_starts_and_ends() {
+    // A linear time law moves at full speed from t = 0 and rests before it:
+    // the tangent heading (here π/2, the line runs along +y) must not be
+    // differentiated across that edge, where it jumps from 0 to π/2 (a
+    // central difference gave θ̇_r ≈ 8e4 rad/s and a platform command to
+    // match). Same at the end of the line.
+    let text = std::fs::read_to_string(problems_dir().join("../d1_parallel.toml"))
+        .unwrap()
+        .replace(
+            "heading = { kind = \"constant\", angle = 0.0 }",
+            "heading = { kind = \"tangent\" }",
+        )
+        .replace("end = [2.2, 0.8, 0.0]", "end = [0.2, 2.8, 0.0]")
+        .replace("time_law = \"quintic\"", "time_law = \"linear\"")
+        .replace("duration = 40.0", "duration = 4.0")
+        .replace("duration = 50.0", "duration = 5.0");
+    assert!(text.contains("tangent") && text.contains("linear"));
+    let dir = problems_dir().join("..");
+    let s = Scenario::from_toml_str(&text, &dir, &dir.join("tangent.toml"), "tangent").unwrap();
+    let rows = run_scenario(&s);
+    let (t_worst, worst) = rows
+        .iter()
+        .map(|r| (r.t, r.u.iter().fold(0.0_f64, |m, v| m.max(v.abs()))))
+        .fold((0.0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
+    // The platform starts at heading 0 against a reference at π/2: the
+    // transverse-function transient peaks at ≈ 26 (m/s or rad/s) in the
+    // first steps; the differentiated jump gave ~1e4.
+    assert!(worst < 100.0, "largest command {worst} at t = {t_worst}");
+    // The reference heading's rate at t = 0 and at the end is the path's
+    // (zero: a straight line), not the jump.
+    let planner = s.decomposed_controller().unwrap().planner().clone();
+    for t in [0.0, 4.0] {
+        let (_, rate) = planner.sample(&s.reference, t);
+        assert!(rate.z.abs() < 1e-6, "θ̇_r({t}) = {}", rate.z);
+    }
+}

@@ -29,7 +29,8 @@ pub enum HeadingLaw {
     /// Constant heading (rad).
     Constant(f64),
     /// Along the EE reference velocity, `θ_r = atan2(ṗ*_y, ṗ*_x)` (0 while
-    /// the reference is at rest); θ̇_r by central differences (h = 1e−5 s).
+    /// the reference is at rest); θ̇_r by central differences (h = 1e−5 s),
+    /// one-sided next to an instant where the reference starts or stops.
     Tangent,
     /// Towards a point of the plane, `θ_r = atan2(c − p*)` (the EE reference
     /// stands in for the platform position); θ̇_r by central differences.
@@ -94,7 +95,22 @@ impl PlatformPlanner {
         let theta = self.heading_at(reference, t);
         let dtheta = match self.heading {
             HeadingLaw::Constant(_) => 0.0,
-            _ => {
+            HeadingLaw::Tangent => {
+                // The tangent is undefined while the reference rests (before
+                // a line starts, after it ends): a difference across that
+                // edge would see a jump from 0 to the path's direction, not a
+                // rate. One-sided there, central elsewhere.
+                let h = 1e-5;
+                let moving = |t: f64| reference.sample(t).velocity.xy().norm() >= 1e-12;
+                let at = |t: f64| self.heading_at(reference, t);
+                match (moving(t - h), moving(t), moving(t + h)) {
+                    (true, _, true) => crate::math::wrap_angle(at(t + h) - at(t - h)) / (2.0 * h),
+                    (false, true, true) => crate::math::wrap_angle(at(t + h) - at(t)) / h,
+                    (true, true, false) => crate::math::wrap_angle(at(t) - at(t - h)) / h,
+                    _ => 0.0,
+                }
+            }
+            HeadingLaw::Facing { .. } => {
                 let h = 1e-5;
                 crate::math::wrap_angle(self.heading_at(reference, t + h) - self.heading_at(reference, t - h))
                     / (2.0 * h)
