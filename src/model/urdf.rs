@@ -193,7 +193,8 @@ fn from_urdf_robot(
                 j.name, lim.effort
             )));
         }
-        if !continuous && !(lim.lower.is_finite() && lim.upper.is_finite() && lim.lower < lim.upper) {
+        let ordered = lim.lower.is_finite() && lim.upper.is_finite() && lim.lower < lim.upper;
+        if !continuous && !ordered {
             return Err(urdf_err(format!(
                 "joint '{}': <limit lower=\"{}\" upper=\"{}\"> needs finite lower < upper",
                 j.name, lim.lower, lim.upper
