@@ -338,7 +338,9 @@ fn stress(
             csv.push('\n');
         }
         write("trajectory.csv", csv)?;
-        let summary = tandem::sim::Summary::from_rows(&scenario.name, "stress", &scenario.task, &rows, None);
+        let mut summary = tandem::sim::Summary::from_rows(&scenario.name, "stress", &scenario.task, &rows, None);
+        // A run that stopped early says why, as `tandem run` does.
+        summary.error = result.stopped.clone();
         write("summary.json", serde_json::to_string_pretty(&summary)? + "\n")?;
         write(
             "violations.json",

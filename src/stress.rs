@@ -15,7 +15,7 @@
 //! # What is checked
 //!
 //! Every evaluation of the law (each RK4 stage too) whose status is `solved`
-//! is checked against rows built here, independently of the QP's own
+//! or `feasible_uncertified` is checked against rows built here, independently of the QP's own
 //! assembly, from the definitions and the scenario's settings (tolerance
 //! [`ROW_TOLERANCE`] on rows normalised to unit norm):
 //!
@@ -376,6 +376,8 @@ pub struct Violation {
 /// The outcome of one run.
 #[derive(Debug, Clone, Default)]
 pub struct RunResult {
+    /// The law of the run (`pinv`, `qp`, `decomposed`; empty when unknown).
+    pub law: String,
     /// Evaluations of the law (RK4 counts four per step).
     pub evaluations: usize,
     /// Logged cycles (steps).
@@ -539,11 +541,13 @@ impl Controller for Checked<'_> {
         }
         let broken = self.check(q, t, &cmd)?;
         match cmd.status {
-            ControlStatus::Solved => {
+            // `feasible_uncertified` promises the rows too (not optimality).
+            ControlStatus::Solved | ControlStatus::Feasible => {
                 for (kind, v) in broken {
                     self.report(kind, v, t, status);
                 }
                 if let Some(c) = cmd.diagnostics.certificate
+                    && cmd.status == ControlStatus::Solved
                     && !c.certified()
                 {
                     self.report("certificate", c.primal.max(c.stationarity), t, status);
@@ -632,6 +636,7 @@ fn run_checked(robot: &StressRobot, case: &Case, rows_out: Option<&mut Vec<LogRo
     let scenario = case_scenario(case)?;
     let mut controller = scenario.controller()?;
     let mut result = check_run(&scenario, controller.as_mut(), rows_out)?;
+    result.law = case.description.split(',').next().unwrap_or_default().to_string();
     for v in &mut result.violations {
         v.seed = case.seed;
         v.robot = robot.label.clone();
@@ -800,14 +805,28 @@ pub struct StressReport {
     pub panics: Vec<(u64, String)>,
     /// Runs whose scenario did not load or whose controller did not build.
     pub build_errors: Vec<(u64, String)>,
-    /// Runs that stopped early (a controller error or a non-finite state).
+    /// Runs that stopped early (a controller error, a non-finite state, a
+    /// diverging run: see the simulator's failure rules).
     pub stopped: Vec<(u64, String)>,
+    /// Runs per law.
+    pub runs_by_law: BTreeMap<String, usize>,
+    /// Cycles per law.
+    pub cycles_by_law: BTreeMap<String, usize>,
+    /// Runs that stopped early, per law.
+    pub stopped_by_law: BTreeMap<String, usize>,
 }
 
 impl StressReport {
     /// Adds one run.
     pub fn add(&mut self, seed: u64, r: RunResult) {
         self.runs += 1;
+        if !r.law.is_empty() {
+            *self.runs_by_law.entry(r.law.clone()).or_insert(0) += 1;
+            *self.cycles_by_law.entry(r.law.clone()).or_insert(0) += r.cycles;
+            if r.stopped.is_some() {
+                *self.stopped_by_law.entry(r.law.clone()).or_insert(0) += 1;
+            }
+        }
         self.cycles += r.cycles;
         self.evaluations += r.evaluations;
         for (k, v) in r.status_counts {
@@ -893,6 +912,15 @@ impl StressReport {
                 *out.violations.entry(k).or_insert(0) += v;
             }
             out.worst.extend(r.worst);
+            for (k, v) in r.runs_by_law {
+                *out.runs_by_law.entry(k).or_insert(0) += v;
+            }
+            for (k, v) in r.cycles_by_law {
+                *out.cycles_by_law.entry(k).or_insert(0) += v;
+            }
+            for (k, v) in r.stopped_by_law {
+                *out.stopped_by_law.entry(k).or_insert(0) += v;
+            }
             out.panics.extend(r.panics);
             out.build_errors.extend(r.build_errors);
             out.stopped.extend(r.stopped);
@@ -937,6 +965,14 @@ impl StressReport {
                     v.kind, v.amount, v.seed, v.t, v.status, v.robot, v.description
                 ));
             }
+        }
+        s.push_str("\nlaw                              runs   cycles   early stops\n");
+        for (law, runs) in &self.runs_by_law {
+            s.push_str(&format!(
+                "  {law:<30}{runs:>6} {:>8} {:>13}\n",
+                self.cycles_by_law.get(law).copied().unwrap_or(0),
+                self.stopped_by_law.get(law).copied().unwrap_or(0)
+            ));
         }
         s.push_str(&format!(
             "\npanics {}, build errors {}, early stops {}\n",

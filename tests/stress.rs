@@ -51,6 +51,20 @@ fn campaign_of_random_closed_loops_finds_no_violation() {
         all.evaluations > all.cycles,
         "RK4 runs evaluate the law four times a step"
     );
+    // Every law runs, most runs to the end; the QP, whose commands are
+    // bounded, never stops early. The others may: 30 % of the targets are
+    // out of reach, and the undamped laws then drive the arm to its
+    // singularity, where a run diverges and fails as it should (measured:
+    // 19 of 134 decomposed runs at this seed).
+    for law in ["pinv", "qp", "decomposed"] {
+        let runs = all.runs_by_law.get(law).copied().unwrap_or(0);
+        let stopped = all.stopped_by_law.get(law).copied().unwrap_or(0);
+        assert!(
+            runs >= 100 && stopped * 4 < runs,
+            "{law}: {runs} runs, {stopped} stopped early"
+        );
+    }
+    assert_eq!(all.stopped_by_law.get("qp"), None, "{:?}", all.stopped);
 }
 
 #[test]

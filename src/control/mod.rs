@@ -275,7 +275,10 @@ pub trait Controller {
     fn commit(&mut self, _u: &[f64]) {}
 
     /// One control step: [`Controller::control`] at (q, t), then
-    /// [`Controller::commit`] of the command it returns.
+    /// [`Controller::commit`] of the command it returns. The default is
+    /// `control` alone, right for a controller without memory; a controller
+    /// with memory overrides it (as the QP controller does), and a wrapper
+    /// around one calls `control` and then `commit`.
     fn step(&mut self, q: &[f64], t: f64) -> Result<&Command> {
         self.control(q, t)
     }
