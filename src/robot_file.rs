@@ -150,6 +150,12 @@ impl CollisionSpec {
                 });
             }
         }
+        if self.link_radius.is_some() && self.link_radii.is_some() {
+            return Err(Error::param(
+                "collision.link_radii",
+                "give either link_radius (every link) or link_radii (one per link), not both",
+            ));
+        }
         if let Some(r) = self.link_radius {
             if !(r.is_finite() && (0.0..=MAX_LENGTH).contains(&r)) {
                 return Err(Error::param(
@@ -414,6 +420,26 @@ impl PlatformSpec {
                 half_width,
                 limits,
             } => {
+                // A key of the other layout would be ignored: refuse it.
+                let foreign = match layout {
+                    OmniLayout::ThreeOmniwheels => [
+                        ("half_length", half_length.is_some()),
+                        ("half_width", half_width.is_some()),
+                    ],
+                    OmniLayout::Mecanum => [("wheel_distance", wheel_distance.is_some()), ("", false)],
+                };
+                if let Some((key, _)) = foreign.iter().find(|(_, set)| *set) {
+                    return Err(Error::param(
+                        format!("platform.{key}"),
+                        format!(
+                            "does not apply to layout = \"{}\"",
+                            match layout {
+                                OmniLayout::ThreeOmniwheels => "three_omniwheels",
+                                OmniLayout::Mecanum => "mecanum",
+                            }
+                        ),
+                    ));
+                }
                 let g = match layout {
                     OmniLayout::ThreeOmniwheels => PlatformGeometry::ThreeOmniwheels {
                         wheel_radius: *wheel_radius,

@@ -240,6 +240,18 @@ const MUTATIONS: &[Mutation] = &[
         "half_extents = [0.35, 0.28, 0.19], center = [0.0, nan, 0.2] }",
         "collision.platform.center[1]",
     ),
+    (
+        "robots/omni_panda.toml",
+        "wheel_distance = 0.3",
+        "wheel_distance = 0.3\nhalf_length = 0.3",
+        "platform.half_length",
+    ),
+    (
+        "robots/pmm2r.toml",
+        "link_radius = 0.0",
+        "link_radius = 0.0\nlink_radii = [0.0, 0.0, 0.0]",
+        "collision.link_radii",
+    ),
     // URDF (reached through frankie_urdf.toml).
     (
         "robots/urdf/frankie.urdf",
@@ -296,6 +308,7 @@ fn scenario_for(file: &str) -> &'static str {
     match file {
         "robots/pmm2r.toml" => "g0_blackboard.toml",
         "robots/frankie.toml" => "s1_whiteboard_pinv.toml",
+        "robots/omni_panda.toml" => "s2_omni_circle_pinv.toml",
         "robots/urdf/frankie.urdf" => "urdf_frankie.toml",
         f => Box::leak(f.to_string().into_boxed_str()),
     }
