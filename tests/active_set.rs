@@ -42,8 +42,7 @@
 //!
 //! `PROPTEST_CASES` overrides the number of cases per property.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::{Cell, RefCell};
+use std::cell::RefCell;
 
 use clarabel::{algebra::*, solver::*};
 use nalgebra::{DMatrix, DVector};
@@ -52,38 +51,9 @@ use proptest::test_runner::{Config, FileFailurePersistence, TestCaseError, TestR
 use tandem::control::Certificate;
 use tandem::control::active_set::{DualActiveSet, FailReason, Outcome};
 
-struct Counting;
-
-thread_local! {
-    // Per thread, so that tests running in parallel do not see each other's
-    // allocations. A const-initialised Cell needs no allocation itself.
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(|c| c.get())
-}
-
-fn count() {
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+#[path = "support/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::allocations;
 
 /// Cases per property.
 const CASES: u32 = 1024;
