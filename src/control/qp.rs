@@ -544,6 +544,9 @@ pub struct QpController {
     cert_alt: Certificate,
     /// Variant (soft) and rows of the last attempt.
     last_attempt: (bool, Selection),
+    /// The variant whose dense QP (and u₀) this cycle has built, and whether
+    /// u₀ is finite ([`QpController::prepare`]).
+    prepared: Option<(bool, bool)>,
     iterations: u32,
     max_violation: f64,
     active_dampers: usize,
@@ -751,6 +754,7 @@ impl QpController {
             u_alt: vec![0.0; n_u],
             cert_alt: Certificate::default(),
             last_attempt: (settings.soft_task, Selection::All),
+            prepared: None,
             damper_tight: vec![false; n_in],
             iterations: 0,
             max_violation: 0.0,
@@ -1033,6 +1037,21 @@ impl QpController {
         self.u0.iter().all(|v| v.is_finite())
     }
 
+    /// The dense QP of a variant and, for the soft task, u₀: built once per
+    /// cycle and variant however many attempts use them. False when u₀ is
+    /// not finite.
+    fn prepare(&mut self, soft: bool) -> bool {
+        if let Some((variant, ok)) = self.prepared
+            && variant == soft
+        {
+            return ok;
+        }
+        self.build_dense(soft);
+        let ok = !soft || self.closed_form(1.0 / self.settings.slack_weight);
+        self.prepared = Some((soft, ok));
+        ok
+    }
+
     /// Fills the dense QP of a variant: H, the unshifted f and, for the
     /// hard task, A = [J̄ 0] (module docs).
     fn build_dense(&mut self, soft: bool) {
@@ -1094,8 +1113,7 @@ impl QpController {
     /// `self.cmd.u` and its certificate in `self.certificate`.
     fn attempt(&mut self, soft: bool, sel: Selection) -> Attempt {
         self.last_attempt = (soft, sel);
-        self.build_dense(soft);
-        if soft && !self.closed_form(1.0 / self.settings.slack_weight) {
+        if !self.prepare(soft) {
             return Attempt::Failed(QpFailure::NonFinite);
         }
         let n_u = self.u_prev.len();
@@ -1300,8 +1318,7 @@ impl QpController {
     fn relax_dampers(&mut self) -> Attempt {
         self.last_attempt = (true, Selection::Relaxed);
         let failed = Attempt::Failed(QpFailure::Infeasible);
-        self.build_dense(true);
-        if !self.closed_form(1.0 / self.settings.slack_weight) {
+        if !self.prepare(true) {
             return Attempt::Failed(QpFailure::NonFinite);
         }
         let n_u = self.u_prev.len();
@@ -1460,6 +1477,8 @@ impl QpController {
     /// `η = g + Q⁻¹J̄ᵀ(J̄Q⁻¹J̄ᵀ + μ²I)⁻¹(b − J̄g)`, `g = −Q⁻¹c`, scaled
     /// uniformly into the velocity box; ζ = 0. NaN when it does not exist.
     fn damped_fallback(&mut self) {
+        // This closed form overwrites u₀ and the Gram factor.
+        self.prepared = None;
         if !self.closed_form(self.settings.fallback_damping.powi(2)) {
             self.cmd.u.iter_mut().for_each(|v| *v = f64::NAN);
             return;
@@ -1482,6 +1501,7 @@ impl QpController {
         self.fill_inequalities();
         self.clarabel_called = false;
         self.clarabel_solves = 0;
+        self.prepared = None;
         self.iterations = 0;
         let soft = self.settings.soft_task;
         let mut certified = true;
