@@ -281,21 +281,9 @@ struct Corpus {
 }
 
 fn corpus(tag: &str) -> Corpus {
-    fn copy(from: &Path, to: &Path) {
-        std::fs::create_dir_all(to).unwrap();
-        for e in std::fs::read_dir(from).unwrap() {
-            let p = e.unwrap().path();
-            let dest = to.join(p.file_name().unwrap());
-            if p.is_dir() {
-                copy(&p, &dest);
-            } else {
-                std::fs::copy(&p, &dest).unwrap();
-            }
-        }
-    }
     let root = std::env::temp_dir().join(format!("tandem-fuzz-{}-{tag}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
-    copy(&problems_dir().join(".."), &root);
+    copy_tree(&problems_dir().join(".."), &root);
     // A scenario for the URDF robot, so that URDF mutations are reached.
     std::fs::write(
         root.join("zz_urdf_frankie.toml"),

@@ -15,21 +15,9 @@ use tandem::problem::Scenario;
 /// A fresh copy of problems/ (scenarios, robots, URDF) in a temporary
 /// folder, so that files can be mutated and relative paths still resolve.
 fn problems_copy(tag: &str) -> PathBuf {
-    fn copy(from: &Path, to: &Path) {
-        std::fs::create_dir_all(to).unwrap();
-        for e in std::fs::read_dir(from).unwrap() {
-            let p = e.unwrap().path();
-            let dest = to.join(p.file_name().unwrap());
-            if p.is_dir() {
-                copy(&p, &dest);
-            } else {
-                std::fs::copy(&p, &dest).unwrap();
-            }
-        }
-    }
     let d = std::env::temp_dir().join(format!("tandem-integrity-{}-{tag}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
-    copy(&problems_dir().join(".."), &d.join("problems"));
+    copy_tree(&problems_dir().join(".."), &d.join("problems"));
     d
 }
 

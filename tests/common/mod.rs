@@ -343,3 +343,17 @@ pub fn inline_scenario(text: &str) -> tandem::problem::Scenario {
     let dir = problems_dir().join("..");
     tandem::problem::Scenario::from_toml_str(text, &dir, &dir.join("inline.toml"), "inline").unwrap()
 }
+
+/// Copies a folder tree (files and sub-folders) to `to`, creating it.
+pub fn copy_tree(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        let dest = to.join(p.file_name().unwrap());
+        if p.is_dir() {
+            copy_tree(&p, &dest);
+        } else {
+            std::fs::copy(&p, &dest).unwrap();
+        }
+    }
+}
