@@ -37,19 +37,24 @@ fn control_cycle(c: &mut Criterion) {
         c.bench_function(&format!("{name}/pinv/{suffix}"), |bench| {
             bench.iter(|| {
                 k = (k + 1) % b.states.len();
-                black_box(b.pinv.control(black_box(&b.states[k]), b.times[k]).unwrap().u[0])
+                black_box(b.pinv.control(black_box(&b.states[k]), &b.targets[k]).unwrap().u[0])
             })
         });
         c.bench_function(&format!("{name}/qp/{suffix}"), |bench| {
             bench.iter(|| {
                 k = (k + 1) % b.states.len();
-                black_box(b.qp.control(black_box(&b.states[k]), b.times[k]).unwrap().u[0])
+                black_box(b.qp.control(black_box(&b.states[k]), &b.targets[k]).unwrap().u[0])
             })
         });
         c.bench_function(&format!("{name}/qp_every_cycle/{suffix}"), |bench| {
             bench.iter(|| {
                 k = (k + 1) % b.states.len();
-                black_box(b.qp_every_cycle.control(black_box(&b.states[k]), b.times[k]).unwrap().u[0])
+                black_box(
+                    b.qp_every_cycle
+                        .control(black_box(&b.states[k]), &b.targets[k])
+                        .unwrap()
+                        .u[0],
+                )
             })
         });
     }

@@ -35,6 +35,7 @@ use crate::control::{ObstacleDamper, PinvController, PinvSettings, QpController,
 use crate::error::{Error, Result};
 use crate::kinematics::{Kinematics, TaskRows};
 use crate::model::{JointKind, MobileManipulator};
+use crate::target::Target;
 use crate::task::Task;
 use crate::trajectory::{OrientationPath, PositionPath, Reference};
 
@@ -134,12 +135,14 @@ pub struct CycleBench {
     pub states: Vec<Vec<f64>>,
     /// The time of each state, s (0 except for the `loop` set).
     pub times: Vec<f64>,
+    /// The target of each state (the reference at its time).
+    pub targets: Vec<Target>,
 }
 
 /// Smallest robot–obstacle distance (self-collision pairs left out).
 fn obstacle_clearance(world: &mut CollisionWorld, kin: &mut Kinematics, q: &[f64]) -> Result<f64> {
     kin.update(q)?;
-    world.update(kin, 0.0)?;
+    world.update(kin)?;
     Ok(world
         .reports()
         .iter()
@@ -284,14 +287,7 @@ pub fn cycle_bench(
         },
     };
     let task = Task::new(rows, &[2.0], 2.0)?;
-    let pinv = PinvController::new(
-        robot,
-        task.clone(),
-        reference.clone(),
-        vec![],
-        obstacles.clone(),
-        PinvSettings::default(),
-    )?;
+    let pinv = PinvController::new(robot, task.clone(), vec![], obstacles.clone(), PinvSettings::default())?;
     let mut settings = QpSettings::for_robot(robot);
     settings.soft_task = true;
     settings.joint_limits = Some(QpSettings::joint_damper(robot, 0.2, 0.02, 1.0));
@@ -303,14 +299,7 @@ pub fn cycle_bench(
             max_rows: Some(8),
         });
     }
-    let mut qp = QpController::new(
-        robot,
-        task.clone(),
-        reference.clone(),
-        vec![],
-        obstacles.clone(),
-        settings.clone(),
-    )?;
+    let mut qp = QpController::new(robot, task.clone(), vec![], obstacles.clone(), settings.clone())?;
     let (states, times) = if set == StateSet::Loop {
         // The closed-loop run of the benchmark's QP. (It keeps the last
         // cycle's active set as its first guess; every command it returns
@@ -322,7 +311,7 @@ pub fn cycle_bench(
             let t = k as f64 * LOOP_PERIOD;
             states.push(q.clone());
             times.push(t);
-            let u = &crate::control::Controller::control(&mut qp, &q, t)?.u;
+            let u = &crate::control::Controller::control(&mut qp, &q, &reference.sample(t))?.u;
             robot.integrate(&q, u, LOOP_PERIOD, &mut next)?;
             q.copy_from_slice(&next);
         }
@@ -332,12 +321,14 @@ pub fn cycle_bench(
         (states, vec![0.0; n])
     };
     settings.solver.backend = crate::control::Backend::Clarabel;
-    let qp_every_cycle = QpController::new(robot, task, reference, vec![], obstacles, settings)?;
+    let qp_every_cycle = QpController::new(robot, task, vec![], obstacles, settings)?;
+    let targets = times.iter().map(|t| reference.sample(*t)).collect();
     Ok(CycleBench {
         pinv,
         qp,
         qp_every_cycle,
         states,
         times,
+        targets,
     })
 }

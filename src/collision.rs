@@ -17,8 +17,18 @@
 //!
 //! Obstacle frames: a cylinder or capsule has its axis along the obstacle
 //! frame's z; a half-space `{x : nᵀx ≤ 0}` is the solid side of the plane
-//! through the frame origin with outward normal n. Obstacles move with a
-//! constant linear velocity `v_o` (world frame, m/s).
+//! through the frame origin with outward normal n. Each obstacle has a
+//! current pose and a current linear velocity `v_o` (world frame, m/s); the
+//! velocity enters the rate offset, the pose is whatever was set last.
+//!
+//! # The world as an input
+//!
+//! Obstacles are added, moved and removed through handles
+//! ([`CollisionWorld::add`], [`CollisionWorld::set_pose`],
+//! [`CollisionWorld::set_velocity`], [`CollisionWorld::remove`]), e.g. each
+//! cycle from a perception stack. Moving an obstacle allocates nothing;
+//! adding one builds its parry shape and its pair reports (allocation),
+//! removing one frees nothing. A world may be empty.
 //!
 //! Accuracy and cost: pairs of balls, segments/capsules, boxes, convex hulls
 //! and half-spaces are exact (capsules are queried as their core segment
@@ -86,16 +96,32 @@ pub enum ObstacleShape {
     },
 }
 
-/// An obstacle: a shape with a pose at t = 0 and a constant linear velocity.
+/// The handle of an obstacle in a [`CollisionWorld`]: unique within the
+/// world for its whole life (a removed obstacle's handle is never reused).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct ObstacleId(pub u64);
+
+impl std::fmt::Display for ObstacleId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "obstacle #{}", self.0)
+    }
+}
+
+/// An obstacle: a shape, a pose and a linear velocity.
+///
+/// In a [`CollisionWorld`], `pose` is the current pose and `velocity` the
+/// current velocity (the rate offset of its damper rows). In a scenario
+/// file, `pose` is the pose at t = 0 and the obstacle moves with `velocity`
+/// ([`Obstacle::pose_at`]), which the simulator applies.
 #[derive(Debug, Clone)]
 pub struct Obstacle {
     /// Name used in logs.
     pub name: String,
     /// Geometry.
     pub shape: ObstacleShape,
-    /// Pose at t = 0 (world frame).
+    /// Pose (world frame).
     pub pose: Transform,
-    /// Constant linear velocity, world frame, m/s.
+    /// Linear velocity, world frame, m/s.
     pub velocity: Vector3<f64>,
 }
 
@@ -110,7 +136,14 @@ impl Obstacle {
         }
     }
 
-    /// Pose at time t: the frame translated by `v_o t`.
+    /// The same obstacle with a linear velocity (world frame, m/s).
+    pub fn with_velocity(mut self, velocity: Vector3<f64>) -> Self {
+        self.velocity = velocity;
+        self
+    }
+
+    /// Pose at time t when `pose` is the pose at t = 0 and the obstacle
+    /// moves with its constant velocity: the frame translated by `v_o t`.
     pub fn pose_at(&self, t: f64) -> Transform {
         let mut p = self.pose;
         p.translation.vector += self.velocity * t;
@@ -164,7 +197,7 @@ impl Obstacle {
                 "must be finite",
             ));
         }
-        Ok(())
+        check_pose(&self.name, &self.pose)
     }
 
     /// The parry core shape, its pose in the obstacle frame and its margin
@@ -211,10 +244,27 @@ impl Obstacle {
     }
 }
 
+/// A pose is finite and its rotation orthonormal.
+fn check_pose(name: &str, pose: &Transform) -> Result<()> {
+    let t = pose.translation.vector;
+    let r = pose.rotation.matrix();
+    if !(t.iter().chain(r.iter()).all(|v| v.is_finite())) {
+        return Err(Error::param(format!("obstacle '{name}'.pose"), "must be finite"));
+    }
+    if (r.transpose() * r - nalgebra::Matrix3::identity()).amax() > 1e-6 {
+        return Err(Error::param(
+            format!("obstacle '{name}'.pose"),
+            "the rotation is not orthonormal",
+        ));
+    }
+    Ok(())
+}
+
 /// What the robot body of a pair is checked against.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PairTarget {
-    /// Obstacle index.
+    /// Obstacle index (position in [`CollisionWorld::obstacles`]; see
+    /// [`CollisionWorld::id`] for its handle).
     Obstacle(usize),
     /// Another robot body (self-collision), by index into the body list.
     Body(usize),
@@ -267,6 +317,10 @@ pub struct DistanceReport {
 pub struct CollisionWorld {
     bodies: Vec<RobotShape>,
     obstacles: Vec<(Obstacle, SharedShape, Transform, f64)>,
+    /// Handle of each obstacle, increasing with the position.
+    ids: Vec<ObstacleId>,
+    next_id: u64,
+    n_eta: usize,
     reports: Vec<DistanceReport>,
     jp_a: Matrix3xX<f64>,
     jp_b: Matrix3xX<f64>,
@@ -361,31 +415,8 @@ impl CollisionWorld {
                 margin,
             });
         }
-        let obstacles = obstacles
-            .into_iter()
-            .map(|o| {
-                let (s, off, margin) = o.parry_shape()?;
-                Ok((o, s, off, margin))
-            })
-            .collect::<Result<Vec<_>>>()?;
         let n_eta = robot.n_eta();
         let mut reports = Vec::new();
-        let blank = |robot_body, target| DistanceReport {
-            robot_body,
-            target,
-            distance: MAX_QUERY_DISTANCE,
-            point_robot: Vector3::zeros(),
-            point_other: Vector3::zeros(),
-            normal: Vector3::z(),
-            row: vec![0.0; n_eta],
-            offset: 0.0,
-            exact: true,
-        };
-        for b in 0..bodies.len() {
-            for o in 0..obstacles.len() {
-                reports.push(blank(b, PairTarget::Obstacle(o)));
-            }
-        }
         for (a, b) in &geo.self_pairs {
             let find = |body: &Body| {
                 bodies.iter().position(|s| s.body == *body).ok_or_else(|| {
@@ -395,31 +426,128 @@ impl CollisionWorld {
                     )
                 })
             };
-            reports.push(blank(find(a)?, PairTarget::Body(find(b)?)));
+            reports.push(blank_report(find(a)?, PairTarget::Body(find(b)?), n_eta));
         }
-        let obstacle_bounds = obstacles
-            .iter()
-            .map(|(o, shape, off, margin)| match o.shape {
-                ObstacleShape::HalfSpace { .. } => (Vector3::zeros(), f64::INFINITY),
-                _ => {
-                    let (c, r) = bounding_sphere(shape);
-                    ((off * nalgebra::Point3::from(c)).coords, r + margin)
-                }
-            })
-            .collect();
-        Ok(CollisionWorld {
+        let mut world = CollisionWorld {
             body_poses: vec![Pose::IDENTITY; bodies.len()],
-            obstacle_poses: vec![Pose::IDENTITY; obstacles.len()],
+            obstacle_poses: Vec::new(),
             body_centres: vec![Vector3::zeros(); bodies.len()],
-            obstacle_centres: vec![Vector3::zeros(); obstacles.len()],
-            obstacle_bounds,
+            obstacle_centres: Vec::new(),
+            obstacle_bounds: Vec::new(),
             cutoff: f64::INFINITY,
             bodies,
-            obstacles,
+            obstacles: Vec::new(),
+            ids: Vec::new(),
+            next_id: 0,
+            n_eta,
             reports,
             jp_a: Matrix3xX::zeros(n_eta),
             jp_b: Matrix3xX::zeros(n_eta),
-        })
+        };
+        for o in obstacles {
+            world.add(o)?;
+        }
+        Ok(world)
+    }
+
+    /// Adds an obstacle (validated first) and returns its handle. Its pairs
+    /// with every robot body are appended to [`CollisionWorld::reports`];
+    /// they are computed at the next [`CollisionWorld::update`].
+    pub fn add(&mut self, obstacle: Obstacle) -> Result<ObstacleId> {
+        let (shape, off, margin) = obstacle.parry_shape()?;
+        let bound = match obstacle.shape {
+            ObstacleShape::HalfSpace { .. } => (Vector3::zeros(), f64::INFINITY),
+            _ => {
+                let (c, r) = bounding_sphere(&shape);
+                ((off * nalgebra::Point3::from(c)).coords, r + margin)
+            }
+        };
+        let o = self.obstacles.len();
+        let id = ObstacleId(self.next_id);
+        self.next_id += 1;
+        self.obstacles.push((obstacle, shape, off, margin));
+        self.ids.push(id);
+        self.obstacle_bounds.push(bound);
+        self.obstacle_poses.push(Pose::IDENTITY);
+        self.obstacle_centres.push(Vector3::zeros());
+        for b in 0..self.bodies.len() {
+            self.reports.push(blank_report(b, PairTarget::Obstacle(o), self.n_eta));
+        }
+        Ok(id)
+    }
+
+    /// Removes an obstacle and its pairs and returns it. The obstacles after
+    /// it move down one position (their handles do not change).
+    pub fn remove(&mut self, id: ObstacleId) -> Result<Obstacle> {
+        let o = self.index(id)?;
+        self.ids.remove(o);
+        self.obstacle_bounds.remove(o);
+        self.obstacle_poses.remove(o);
+        self.obstacle_centres.remove(o);
+        self.reports.retain(|r| r.target != PairTarget::Obstacle(o));
+        for r in &mut self.reports {
+            if let PairTarget::Obstacle(k) = &mut r.target
+                && *k > o
+            {
+                *k -= 1;
+            }
+        }
+        Ok(self.obstacles.remove(o).0)
+    }
+
+    /// Removes every obstacle (the self-collision pairs stay).
+    pub fn clear(&mut self) {
+        while let Some(&id) = self.ids.last() {
+            // The last obstacle always exists: removing it cannot fail.
+            let _ = self.remove(id);
+        }
+    }
+
+    /// Sets an obstacle's pose (world frame). Allocation-free.
+    pub fn set_pose(&mut self, id: ObstacleId, pose: Transform) -> Result<()> {
+        let o = self.index(id)?;
+        check_pose(&self.obstacles[o].0.name, &pose)?;
+        self.obstacles[o].0.pose = pose;
+        Ok(())
+    }
+
+    /// Sets an obstacle's linear velocity (world frame, m/s), used in the
+    /// rate offset `−nᵀ v_o` of its pairs. Allocation-free.
+    pub fn set_velocity(&mut self, id: ObstacleId, velocity: Vector3<f64>) -> Result<()> {
+        let o = self.index(id)?;
+        if !velocity.iter().all(|v| v.is_finite()) {
+            return Err(Error::param(
+                format!("obstacle '{}'.velocity", self.obstacles[o].0.name),
+                "must be finite",
+            ));
+        }
+        self.obstacles[o].0.velocity = velocity;
+        Ok(())
+    }
+
+    /// The obstacle of a handle.
+    pub fn obstacle(&self, id: ObstacleId) -> Result<&Obstacle> {
+        Ok(&self.obstacles[self.index(id)?].0)
+    }
+
+    /// The handles of the obstacles, in the order of
+    /// [`CollisionWorld::obstacles`].
+    pub fn ids(&self) -> &[ObstacleId] {
+        &self.ids
+    }
+
+    /// The handle of the obstacle at a position (the index of
+    /// [`PairTarget::Obstacle`]).
+    pub fn id(&self, index: usize) -> Option<ObstacleId> {
+        self.ids.get(index).copied()
+    }
+
+    /// The position of a handle's obstacle ([`PairTarget::Obstacle`]'s
+    /// index), or [`Error::UnknownObstacle`].
+    pub fn index(&self, id: ObstacleId) -> Result<usize> {
+        self.ids
+            .binary_search(&id)
+            .map_err(|_| Error::UnknownObstacle { id: id.0 })
     }
 
     /// The robot collision bodies.
@@ -437,13 +565,16 @@ impl CollisionWorld {
         self.obstacles.len()
     }
 
-    /// The reports of the last [`CollisionWorld::update`], one per pair, in a
-    /// fixed order (body-major over obstacles, then self-collision pairs).
+    /// The reports of the last [`CollisionWorld::update`], one per pair: the
+    /// self-collision pairs first, then for each obstacle in order its pairs
+    /// with every robot body. The order changes only when obstacles are added
+    /// or removed.
     pub fn reports(&self) -> &[DistanceReport] {
         &self.reports
     }
 
-    /// Smallest signed distance over all pairs, or `None` without pairs.
+    /// Smallest signed distance over all pairs, or `None` without pairs
+    /// (an empty world and no self-collision pairs).
     pub fn min_distance(&self) -> Option<f64> {
         self.reports.iter().map(|r| r.distance).reduce(f64::min)
     }
@@ -455,9 +586,9 @@ impl CollisionWorld {
         frame * s.offset
     }
 
-    /// Recomputes every pair at the kinematics' configuration and time `t`
-    /// (which places moving obstacles).
-    pub fn update(&mut self, kin: &Kinematics, t: f64) -> Result<()> {
+    /// Recomputes every pair at the kinematics' configuration and the
+    /// obstacles' current poses.
+    pub fn update(&mut self, kin: &Kinematics) -> Result<()> {
         for b in 0..self.bodies.len() {
             let tf = self.body_pose(kin, b);
             self.body_poses[b] = to_pose(&tf);
@@ -465,7 +596,7 @@ impl CollisionWorld {
             self.body_centres[b] = (tf * nalgebra::Point3::from(c)).coords;
         }
         for (o, (obs, _, off, _)) in self.obstacles.iter().enumerate() {
-            let pose = obs.pose_at(t);
+            let pose = obs.pose;
             self.obstacle_poses[o] = to_pose(&(pose * off));
             self.obstacle_centres[o] = (pose * nalgebra::Point3::from(self.obstacle_bounds[o].0)).coords;
         }
@@ -515,7 +646,14 @@ impl CollisionWorld {
                 self.bodies[rb].shape.as_ref(),
                 MAX_QUERY_DISTANCE,
             )
-            .map_err(|_| Error::param("collision", "unsupported shape pair"))?;
+            .map_err(|_| Error::Collision {
+                body: self.bodies[rb].name.clone(),
+                other: match target {
+                    PairTarget::Obstacle(o) => self.obstacles[o].0.name.clone(),
+                    PairTarget::Body(b) => self.bodies[b].name.clone(),
+                },
+                reason: "parry has no distance query for this pair of shapes".into(),
+            })?;
             let rep = &mut self.reports[k];
             rep.exact = true;
             let Some(c) = contact else {
@@ -563,6 +701,21 @@ impl CollisionWorld {
     /// The broad-phase cutoff (m).
     pub fn cutoff(&self) -> f64 {
         self.cutoff
+    }
+}
+
+/// A pair's report before its first update.
+fn blank_report(robot_body: usize, target: PairTarget, n_eta: usize) -> DistanceReport {
+    DistanceReport {
+        robot_body,
+        target,
+        distance: MAX_QUERY_DISTANCE,
+        point_robot: Vector3::zeros(),
+        point_other: Vector3::zeros(),
+        normal: Vector3::z(),
+        row: vec![0.0; n_eta],
+        offset: 0.0,
+        exact: true,
     }
 }
 

@@ -150,6 +150,34 @@ pub enum Error {
         reason: String,
     },
 
+    /// An obstacle handle that the collision world does not hold (never
+    /// added, or removed).
+    #[error("unknown obstacle #{id}: not in the world (removed, or never added)")]
+    UnknownObstacle {
+        /// The handle's number.
+        id: u64,
+    },
+
+    /// A distance query between a robot body and another shape failed.
+    #[error("distance query between '{body}' and '{other}' failed: {reason}")]
+    Collision {
+        /// The robot body (`platform`, `link{i}`).
+        body: String,
+        /// The obstacle's name, or the other robot body.
+        other: String,
+        /// What went wrong.
+        reason: String,
+    },
+
+    /// A QP solver could not be set up (its settings or the problem's
+    /// pattern were refused). A QP that runs but does not solve is a status
+    /// of the cycle, never this error.
+    #[error("QP solver set-up failed: {reason}")]
+    SolverSetup {
+        /// What the solver reported.
+        reason: String,
+    },
+
     /// A steering configuration at which the platform's Σ(β_s) loses rank
     /// (SPEC §3.4, type (1,2) with both wheels rolling along y').
     #[error("degenerate steering configuration β_s = {beta:?}: Σ(β_s) loses rank")]

@@ -9,8 +9,31 @@
 //!   the whole-system Jacobian J̄, its derivatives and point Jacobians;
 //! * [`manipulability`]: w, w_a, w·w_a and their analytic gradients;
 //! * [`robot_file`]: the TOML robot-file format and the built-in robots;
+//! * [`collision`]: the world of obstacles (handles), distances and rate
+//!   rows — the only module that talks to parry;
+//! * [`target`], [`task`], [`trajectory`], [`criteria`]: what a cycle is
+//!   asked to do (a [`target::Target`] each cycle, trajectories that produce
+//!   them) and the task error and criteria built from it;
+//! * [`control`]: the [`control::Controller`] trait and the three laws —
+//!   [`control::PinvController`], [`control::QpController`] (certified QP),
+//!   [`control::DecomposedController`] — with their builders;
+//! * [`problem`]: scenario files, typed and validated, mapped onto the
+//!   builders; [`sim`]: closed-loop simulation, logs and summaries;
 //! * [`math`]: rigid-body helpers; [`error`]: the [`Error`] type.
+//!
+//! The data flow of a cycle: q → [`Kinematics`] → task error, J̄, distances
+//! → rows and costs → solver → command.
+//!
+//! With the default `cli` feature the crate also holds the command-line
+//! tool's parts: `report` (run and compare outputs), `plot` (SVG figures),
+//! `benchmark` (the cycle benchmark set-up) and `stress` (random closed-loop
+//! campaigns). `cargo build --no-default-features --lib` builds the core
+//! alone, without clap, rayon or libc.
+//!
+//! The mathematics, conventions and file formats are described in the
+//! repository's `docs/` folder.
 
+#[cfg(feature = "cli")]
 pub mod benchmark;
 pub mod collision;
 pub mod control;
@@ -20,12 +43,16 @@ pub mod kinematics;
 pub mod manipulability;
 pub mod math;
 pub mod model;
+#[cfg(feature = "cli")]
 pub mod plot;
 pub mod problem;
+#[cfg(feature = "cli")]
 pub mod report;
 pub mod robot_file;
 pub mod sim;
+#[cfg(feature = "cli")]
 pub mod stress;
+pub mod target;
 pub mod task;
 pub mod trajectory;
 

@@ -431,6 +431,13 @@ fn run(
     if let Some(d) = s.min_obstacle_distance {
         println!("  min obstacle distance: {d:.4} m");
     }
+    if let Some(t) = s.stuck_since {
+        println!(
+            "  stuck: from t = {t:.2} s to the end the task error stopped decreasing while constraints bind \
+             (final error {:.3e})",
+            s.tracking_error_final
+        );
+    }
     println!(
         "  control cycle: median {:.1} µs, p99 {:.1} µs",
         s.cycle_time_us.median, s.cycle_time_us.p99
@@ -492,7 +499,7 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
     let n_states = if set == StateSet::Loop { 400 } else { 256 };
     let mut b = tandem::benchmark::cycle_bench(&r, obstacles, n_states, 42, set)?;
     // Warm-up.
-    for (q, &t) in b.states.iter().zip(&b.times).take(16) {
+    for (q, t) in b.states.iter().zip(&b.targets).take(16) {
         b.pinv.control(q, t)?;
         b.qp.control(q, t)?;
         b.qp_every_cycle.control(q, t)?;
@@ -504,14 +511,14 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
     let mut cert_times = Vec::with_capacity(cycles);
     let mut statuses = std::collections::BTreeMap::<String, usize>::new();
     for k in 0..cycles {
-        let (q, tq) = (&b.states[k % b.states.len()], b.times[k % b.states.len()]);
+        let (q, tq) = (&b.states[k % b.states.len()], b.targets[k % b.states.len()]);
         for (i, (t, a)) in times.iter_mut().zip(&mut allocations).enumerate() {
             let a0 = ALLOCATIONS.load(Ordering::Relaxed);
             let t0 = std::time::Instant::now();
             match i {
-                0 => std::hint::black_box(b.pinv.control(q, tq)?.u[0]),
-                1 => std::hint::black_box(b.qp.control(q, tq)?.u[0]),
-                _ => std::hint::black_box(b.qp_every_cycle.control(q, tq)?.u[0]),
+                0 => std::hint::black_box(b.pinv.control(q, &tq)?.u[0]),
+                1 => std::hint::black_box(b.qp.control(q, &tq)?.u[0]),
+                _ => std::hint::black_box(b.qp_every_cycle.control(q, &tq)?.u[0]),
             };
             let dt = t0.elapsed().as_secs_f64() * 1e6;
             *a += ALLOCATIONS.load(Ordering::Relaxed) - a0;

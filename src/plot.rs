@@ -459,13 +459,13 @@ fn topview(scenario: &Scenario, rows: &[LogRow]) -> Result<String> {
     if has_posture {
         panel.polyline(&mut svg, base.iter().copied(), COLORS[3], 1.5, false);
     }
-    if scenario.controller.kind == crate::problem::ControllerKind::Decomposed
+    if scenario.controller.kind() == crate::problem::ControllerKind::Decomposed
         && let Ok(c) = scenario.decomposed_controller()
     {
         let pr: Vec<(f64, f64)> = rows
             .iter()
             .map(|r| {
-                let (g, _) = c.planner().sample(&scenario.reference, r.t);
+                let (g, _) = c.planner().sample(&scenario.reference.sample(r.t));
                 (g.x, g.y)
             })
             .collect();
@@ -587,15 +587,16 @@ fn timeplots(scenario: &Scenario, rows: &[LogRow]) -> String {
 /// (t, ‖p − p_r‖, wrap(θ − θ_r)), and the bounds ε1√(1+ε2²/16) and ε2.
 #[allow(clippy::type_complexity)]
 fn platform_error(scenario: &Scenario, rows: &[LogRow]) -> Option<(Vec<(f64, f64, f64)>, f64, f64)> {
-    if scenario.controller.kind != crate::problem::ControllerKind::Decomposed {
+    if scenario.controller.kind() != crate::problem::ControllerKind::Decomposed {
         return None;
     }
     let c = scenario.decomposed_controller().ok()?;
-    let (e1, e2) = (scenario.controller.eps1?, scenario.controller.eps2?);
+    let d = scenario.controller.decomposed()?;
+    let (e1, e2) = (d.eps1?, d.eps2?);
     let errors = rows
         .iter()
         .map(|r| {
-            let (g, _) = c.planner().sample(&scenario.reference, r.t);
+            let (g, _) = c.planner().sample(&scenario.reference.sample(r.t));
             let dp = ((r.q[0] - g.x).powi(2) + (r.q[1] - g.y).powi(2)).sqrt();
             (r.t, dp, crate::math::wrap_angle(r.q[2] - g.z))
         })

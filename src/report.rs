@@ -12,7 +12,8 @@
 //! `cert_equality`, `cert_dual`, `cert_stationarity`, `cert_complementarity`
 //! (relative; empty for the other laws and for fallbacks that are not QPs),
 //! `fallback_reason` and `unmet_rows` (kinds of rows a fallback command does
-//! not satisfy, joined by `+`), `cycle_us`. Rows are written as they are produced, so a run that stops on
+//! not satisfy, joined by `+`), `stuck` (1 when the controller reports that
+//! it is stuck, else 0), `cycle_us`. Rows are written as they are produced, so a run that stops on
 //! an error keeps its log.
 
 use std::fs::File;
@@ -194,6 +195,7 @@ pub fn csv_header(scenario: &Scenario, xi_names: &[&str]) -> String {
             "cert_complementarity",
             "fallback_reason",
             "unmet_rows",
+            "stuck",
             "cycle_us",
         ]
         .map(String::from),
@@ -212,7 +214,7 @@ pub fn csv_line(row: &LogRow) -> String {
     let opt = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
     let _ = write!(
         s,
-        ",{},{},{},{},{},{},{},{},{},{},{},{},{:.3}",
+        ",{},{},{},{},{},{},{},{},{},{},{},{},{},{:.3}",
         row.error_norm,
         row.manipulability,
         row.arm_manipulability,
@@ -231,6 +233,7 @@ pub fn csv_line(row: &LogRow) -> String {
         ),
         row.fallback_reason.map(|r| r.to_string()).unwrap_or_default(),
         row.unmet.names(),
+        u8::from(row.stuck),
         row.cycle_us
     );
     s
@@ -311,7 +314,14 @@ pub fn run_controller_to_dir_with(
             }
         }
     };
-    let outcome = simulate_streaming(controller, &mut monitor, &scenario.q0, &scenario.simulation, &mut sink)?;
+    let outcome = simulate_streaming(
+        controller,
+        &mut scenario.reference.clone(),
+        &mut monitor,
+        &scenario.q0,
+        &scenario.simulation,
+        &mut sink,
+    )?;
     if show && acc.steps() < total {
         eprintln!();
     }
@@ -391,7 +401,7 @@ fn outcome_cell(r: &RunReport) -> String {
 /// A comparison takes a scenario of kind `pinv` or `qp`: a decomposed
 /// scenario's settings have no counterpart in either law.
 pub fn check_comparable(scenario: &Scenario) -> Result<()> {
-    if scenario.controller.kind == crate::problem::ControllerKind::Decomposed {
+    if scenario.controller.kind() == crate::problem::ControllerKind::Decomposed {
         return Err(Error::param(
             "controller.kind",
             "compare runs the pseudo-inverse law against the QP on one scenario: give a scenario of kind \"pinv\" or \"qp\" (the decomposition's settings would be dropped)",

@@ -1,8 +1,9 @@
-//! Closed-loop simulation, per-step logs and run summaries (SPEC §6.5, §9).
+//! Closed-loop simulation, per-step logs and run summaries
+//! (docs/global-law.md#discrete-time, docs/scenarios.md).
 //!
-//! Each step k at `t_k = k·dt` calls the controller once at the measured q_k
-//! (this call is the timed "control cycle"), logs the state, and integrates
-//! `q̇ = S(q) u`:
+//! Each step k at `t_k = k·dt` asks the [`TargetSource`] for the target at
+//! t_k, calls the controller once at the measured q_k (this call is the
+//! timed "control cycle"), logs the state, and integrates `q̇ = S(q) u`:
 //!
 //! * [`Integrator::Rk4`]: classical RK4 with the control re-evaluated at
 //!   each stage (continuous feedback; the controller's internal state is
@@ -30,6 +31,11 @@
 //!
 //! Each is an [`Error::RunFailed`] (or the controller's own error) naming
 //! the step and the time.
+//!
+//! Moving obstacles: every obstacle of the controller's world (and of the
+//! monitor's) whose velocity is non-zero when the run starts moves with that
+//! constant velocity from its pose at t = 0; the simulator sets its pose
+//! before each evaluation of the law.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -37,13 +43,14 @@ use std::time::Instant;
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use crate::collision::CollisionWorld;
+use crate::collision::{CollisionWorld, ObstacleId};
 use crate::control::{Certificate, ControlStatus, Controller, Diagnostics, QpFailure, RowKinds};
 use crate::error::{Error, Result};
 use crate::kinematics::{Kinematics, TaskRows};
+use crate::math::Transform;
 use crate::model::MobileManipulator;
+use crate::target::{Target, TargetSource};
 use crate::task::Task;
-use crate::trajectory::Reference;
 
 /// Bound on every configuration coordinate |q_i| (m or rad) beyond which a
 /// run is diverging.
@@ -145,6 +152,9 @@ pub struct LogRow {
     pub fallback_reason: Option<QpFailure>,
     /// QP fallback: the kinds of rows the command does not satisfy.
     pub unmet: RowKinds,
+    /// The controller reported that it is stuck (QP: the task error has
+    /// stopped decreasing while constraints bind).
+    pub stuck: bool,
     /// Wall time of the control cycle at this step, µs.
     pub cycle_us: f64,
 }
@@ -154,20 +164,21 @@ pub struct LogRow {
 pub struct Monitor {
     kin: Kinematics,
     task: Task,
-    reference: Reference,
     world: Option<CollisionWorld>,
+    motion: Vec<Motion>,
     e: Vec<f64>,
     b: Vec<f64>,
 }
 
 impl Monitor {
-    /// A monitor for a task and reference; `world` gives distances.
-    pub fn new(robot: &MobileManipulator, task: Task, reference: Reference, world: Option<CollisionWorld>) -> Self {
+    /// A monitor for a task; `world` gives distances (its obstacles with a
+    /// non-zero velocity move, see the module docs).
+    pub fn new(robot: &MobileManipulator, task: Task, world: Option<CollisionWorld>) -> Self {
         let m = task.dim();
         Monitor {
             kin: Kinematics::new(robot),
             task,
-            reference,
+            motion: world.as_ref().map(motions).unwrap_or_default(),
             world,
             e: vec![0.0; m],
             b: vec![0.0; m],
@@ -189,18 +200,18 @@ impl Monitor {
         }
     }
 
-    fn fill(&mut self, q: &[f64], t: f64, row: &mut LogRow) -> Result<()> {
+    fn fill(&mut self, q: &[f64], t: f64, r: &Target, row: &mut LogRow) -> Result<()> {
         self.kin.update(q)?;
-        let r = self.reference.sample(t);
-        self.task.evaluate(&self.kin, &r, &mut self.e, &mut self.b);
+        self.task.evaluate(&self.kin, r, &mut self.e, &mut self.b);
         self.task.location(&self.kin, &mut row.xi);
-        self.task.reference_location(&r, &mut row.xi_ref);
+        self.task.reference_location(r, &mut row.xi_ref);
         row.error_norm = self.e.iter().map(|v| v * v).sum::<f64>().sqrt();
         row.manipulability = self.kin.manipulability(self.task.rows());
         row.arm_manipulability = self.kin.arm_manipulability(self.task.rows());
         row.min_distance = match self.world.as_mut() {
             Some(w) => {
-                w.update(&self.kin, t)?;
+                place(w, &self.motion, t)?;
+                w.update(&self.kin)?;
                 w.min_distance()
             }
             None => None,
@@ -217,6 +228,32 @@ impl Monitor {
             .reduce(f64::min);
         Ok(())
     }
+}
+
+/// An obstacle that moves with constant velocity: its handle, its pose at
+/// t = 0 and its velocity.
+type Motion = (ObstacleId, Transform, Vector3<f64>);
+
+/// The obstacles of a world with a non-zero velocity, at their current pose
+/// (taken as the pose at t = 0).
+fn motions(world: &CollisionWorld) -> Vec<Motion> {
+    world
+        .ids()
+        .iter()
+        .zip(world.obstacles())
+        .filter(|(_, o)| o.velocity != Vector3::zeros())
+        .map(|(id, o)| (*id, o.pose, o.velocity))
+        .collect()
+}
+
+/// Places the moving obstacles at time t.
+fn place(world: &mut CollisionWorld, motion: &[Motion], t: f64) -> Result<()> {
+    for (id, pose, v) in motion {
+        let mut p = *pose;
+        p.translation.vector += v * t;
+        world.set_pose(*id, p)?;
+    }
+    Ok(())
 }
 
 /// A finished (or stopped) run.
@@ -248,24 +285,26 @@ fn residual(robot: &MobileManipulator, q0: &[f64], q1: &[f64], dt: f64) -> f64 {
 /// [`SimOutcome::rows`].
 pub fn simulate(
     controller: &mut dyn Controller,
+    targets: &mut dyn TargetSource,
     monitor: &mut Monitor,
     q0: &[f64],
     settings: &SimSettings,
     sink: &mut dyn FnMut(&LogRow),
 ) -> Result<SimOutcome> {
-    simulate_impl(controller, monitor, q0, settings, true, sink)
+    simulate_impl(controller, targets, monitor, q0, settings, true, sink)
 }
 
 /// As [`simulate`], but keeps no rows ([`SimOutcome::rows`] is empty): the
 /// sink is the only consumer, and memory does not grow with the run length.
 pub fn simulate_streaming(
     controller: &mut dyn Controller,
+    targets: &mut dyn TargetSource,
     monitor: &mut Monitor,
     q0: &[f64],
     settings: &SimSettings,
     sink: &mut dyn FnMut(&LogRow),
 ) -> Result<SimOutcome> {
-    simulate_impl(controller, monitor, q0, settings, false, sink)
+    simulate_impl(controller, targets, monitor, q0, settings, false, sink)
 }
 
 /// Why a logged row means the run failed (see the module docs), if it does.
@@ -300,6 +339,7 @@ fn row_failure(row: &LogRow, e0: f64) -> Option<String> {
 
 fn simulate_impl(
     controller: &mut dyn Controller,
+    targets: &mut dyn TargetSource,
     monitor: &mut Monitor,
     q0: &[f64],
     settings: &SimSettings,
@@ -329,12 +369,17 @@ fn simulate_impl(
     let mut stage_q = vec![0.0; nq];
     let mut stage_x = vec![0.0; nx];
     let mut last_residual = 0.0;
+    let motion = motions(controller.world());
 
-    // Evaluates the control at (q, x, t): writes u and the state rate.
+    // Evaluates the control at (q, x) for the target of time t, with the
+    // moving obstacles placed at t: writes u and the state rate.
+    #[allow(clippy::too_many_arguments)]
     fn eval(
         c: &mut dyn Controller,
+        motion: &[Motion],
         q: &[f64],
         x: &[f64],
+        target: &Target,
         t: f64,
         u: &mut [f64],
         xr: &mut [f64],
@@ -342,7 +387,8 @@ fn simulate_impl(
         if !x.is_empty() {
             c.set_state(x);
         }
-        let cmd = c.control(q, t)?;
+        place(c.world_mut(), motion, t)?;
+        let cmd = c.control(q, target)?;
         u.copy_from_slice(&cmd.u);
         xr.copy_from_slice(&cmd.state_rate);
         Ok((cmd.status, cmd.diagnostics))
@@ -350,8 +396,9 @@ fn simulate_impl(
 
     for k in 0..=n_steps {
         let t = k as f64 * dt;
+        let target = targets.target(t);
         let start = Instant::now();
-        let (status, diagnostics) = match eval(controller, &q, &x, t, &mut u, &mut xrate) {
+        let (status, diagnostics) = match eval(controller, &motion, &q, &x, &target, t, &mut u, &mut xrate) {
             Ok(s) => s,
             Err(e) => return Ok(SimOutcome { rows, error: Some(e) }),
         };
@@ -380,9 +427,10 @@ fn simulate_impl(
                 ControlStatus::FellBack { unmet, .. } => unmet,
                 _ => RowKinds::default(),
             },
+            stuck: diagnostics.stuck,
             cycle_us,
         };
-        if let Err(e) = monitor.fill(&q, t, &mut row) {
+        if let Err(e) = monitor.fill(&q, t, &target, &mut row) {
             return Ok(SimOutcome { rows, error: Some(e) });
         }
         if k == 0 {
@@ -435,7 +483,9 @@ fn simulate_impl(
                     for i in 0..nx {
                         stage_x[i] = x[i] + h * dt * xprev[i];
                     }
-                    eval(controller, &stage_q, &stage_x, t + tt * dt, &mut u, &mut xrate)?;
+                    let ts = t + tt * dt;
+                    let target = targets.target(ts);
+                    eval(controller, &motion, &stage_q, &stage_x, &target, ts, &mut u, &mut xrate)?;
                     let (kout, xout) = match xs {
                         1 => (&mut k2, &mut x2),
                         2 => (&mut k3, &mut x3),
@@ -553,6 +603,11 @@ pub struct Summary {
     pub certificate_worst: Option<Certificate>,
     /// QP: number of fallback cycles per kind of row they do not satisfy.
     pub unmet_rows: BTreeMap<String, usize>,
+    /// Number of steps at which the controller reported that it is stuck.
+    pub stuck_steps: usize,
+    /// The time from which the controller reported stuck at every step to
+    /// the end of the run (null when the last step is not stuck), s.
+    pub stuck_since: Option<f64>,
     /// Final configuration.
     pub final_q: Vec<f64>,
     /// Why the run stopped early or failed (null when it completed).
@@ -665,6 +720,8 @@ pub struct SummaryAccumulator {
     solver: TimeHistogram,
     certificate: Option<Certificate>,
     unmet_rows: BTreeMap<String, usize>,
+    stuck_steps: usize,
+    stuck_since: Option<f64>,
     final_q: Vec<f64>,
 }
 
@@ -690,6 +747,8 @@ impl SummaryAccumulator {
             solver: TimeHistogram::new(),
             certificate: None,
             unmet_rows: BTreeMap::new(),
+            stuck_steps: 0,
+            stuck_since: None,
             final_q: Vec::new(),
         }
     }
@@ -724,6 +783,12 @@ impl SummaryAccumulator {
         }
         if !r.unmet.none() {
             *self.unmet_rows.entry(r.unmet.names()).or_insert(0) += 1;
+        }
+        if r.stuck {
+            self.stuck_steps += 1;
+            self.stuck_since.get_or_insert(r.t);
+        } else {
+            self.stuck_since = None;
         }
         self.final_q.clear();
         self.final_q.extend_from_slice(&r.q);
@@ -770,6 +835,8 @@ impl SummaryAccumulator {
             solver_cycle_time_us: self.solver.times(),
             certificate_worst: self.certificate,
             unmet_rows: self.unmet_rows.clone(),
+            stuck_steps: self.stuck_steps,
+            stuck_since: self.stuck_since,
             final_q: self.final_q.clone(),
             error: error.map(|e| e.to_string()),
             error_step,

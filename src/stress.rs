@@ -57,6 +57,7 @@ use crate::kinematics::{Kinematics, TaskRows};
 use crate::model::{MobileManipulator, PlatformGeometry};
 use crate::problem::{ControllerKind, Scenario};
 use crate::sim::{LogRow, Monitor, simulate};
+use crate::target::Target;
 
 /// Tolerance of the row checks, in the units of u (rows normalised).
 pub const ROW_TOLERANCE: f64 = 1e-7;
@@ -402,7 +403,12 @@ struct Checked<'a> {
     kin: Kinematics,
     world: Option<CollisionWorld>,
     task: crate::task::Task,
-    reference: crate::trajectory::Reference,
+    /// The time of the target last asked of the run's target source (the
+    /// time of the evaluation in progress), s.
+    clock: &'a std::cell::Cell<f64>,
+    /// The obstacles of the scenario with their pose at t = 0 and velocity,
+    /// placed independently of the controller at each evaluation.
+    obstacles: Vec<crate::collision::Obstacle>,
     e: Vec<f64>,
     b: Vec<f64>,
     jt: nalgebra::DMatrix<f64>,
@@ -426,7 +432,7 @@ impl Checked<'_> {
     }
 
     /// Broken rows of the command at (q, t), by kind, with the worst amount.
-    fn check(&mut self, q: &[f64], t: f64, cmd: &Command) -> Result<Vec<(&'static str, f64)>> {
+    fn check(&mut self, q: &[f64], target: &Target, t: f64, cmd: &Command) -> Result<Vec<(&'static str, f64)>> {
         let mut out: Vec<(&'static str, f64)> = Vec::new();
         let mut add = |kind: &'static str, v: f64| {
             if v > ROW_TOLERANCE || v.is_nan() {
@@ -490,7 +496,12 @@ impl Checked<'_> {
         }
         self.kin.update(q)?;
         if let (Some(o), Some(world)) = (&s.obstacles, self.world.as_mut()) {
-            world.update(&self.kin, t)?;
+            for (k, obstacle) in self.obstacles.iter().enumerate() {
+                if let Some(id) = world.id(k) {
+                    world.set_pose(id, obstacle.pose_at(t))?;
+                }
+            }
+            world.update(&self.kin)?;
             let mut near: Vec<&crate::collision::DistanceReport> =
                 world.reports().iter().filter(|r| r.distance < o.influence).collect();
             near.sort_by(|a, b| a.distance.total_cmp(&b.distance));
@@ -510,8 +521,7 @@ impl Checked<'_> {
             }
         }
         if self.hard {
-            let r = self.reference.sample(t);
-            self.task.evaluate(&self.kin, &r, &mut self.e, &mut self.b);
+            self.task.evaluate(&self.kin, target, &mut self.e, &mut self.b);
             self.kin.task_jacobian_into(self.task.rows(), &mut self.jt)?;
             let scale = 1.0 + self.b.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
             for i in 0..self.b.len() {
@@ -532,14 +542,15 @@ impl Controller for Checked<'_> {
         self.inner.robot()
     }
 
-    fn control(&mut self, q: &[f64], t: f64) -> Result<&Command> {
+    fn control(&mut self, q: &[f64], target: &Target) -> Result<&Command> {
         self.evaluations += 1;
-        let cmd = self.inner.control(q, t)?.clone();
+        let t = self.clock.get();
+        let cmd = self.inner.control(q, target)?.clone();
         let status = cmd.status.name();
         if cmd.u.iter().any(|v| !v.is_finite()) {
             self.report("non_finite_command", f64::INFINITY, t, status);
         }
-        let broken = self.check(q, t, &cmd)?;
+        let broken = self.check(q, target, t, &cmd)?;
         match cmd.status {
             // `feasible_uncertified` promises the rows too (not optimality).
             ControlStatus::Solved | ControlStatus::Feasible => {
@@ -566,6 +577,20 @@ impl Controller for Checked<'_> {
             self.step_certified = false;
         }
         Ok(self.last.insert(cmd))
+    }
+
+    fn step(&mut self, q: &[f64], target: &Target) -> Result<&Command> {
+        let u = self.control(q, target)?.u.clone();
+        self.commit(&u);
+        Ok(self.last.as_ref().expect("control stored the command"))
+    }
+
+    fn world(&self) -> &CollisionWorld {
+        self.inner.world()
+    }
+
+    fn world_mut(&mut self) -> &mut CollisionWorld {
+        self.inner.world_mut()
     }
 
     fn commit(&mut self, u: &[f64]) {
@@ -654,7 +679,7 @@ pub fn check_run(
     controller: &mut dyn Controller,
     rows_out: Option<&mut Vec<LogRow>>,
 ) -> Result<RunResult> {
-    let qp = (scenario.controller.kind == ControllerKind::Qp)
+    let qp = (scenario.controller.kind() == ControllerKind::Qp)
         .then(|| scenario.qp_settings())
         .transpose()?;
     let hard = qp.as_ref().is_some_and(|s| !s.soft_task);
@@ -665,6 +690,7 @@ pub fn check_run(
         Some(CollisionWorld::new(r, scenario.obstacles.clone())?)
     };
     let m = scenario.task.dim();
+    let clock = std::cell::Cell::new(0.0);
     let mut checked = Checked {
         inner: controller,
         qp: qp.clone(),
@@ -672,7 +698,8 @@ pub fn check_run(
         kin: Kinematics::new(r),
         world,
         task: scenario.task.clone(),
-        reference: scenario.reference.clone(),
+        clock: &clock,
+        obstacles: scenario.obstacles.clone(),
         e: vec![0.0; m],
         b: vec![0.0; m],
         jt: nalgebra::DMatrix::zeros(m, r.n_eta()),
@@ -686,8 +713,14 @@ pub fn check_run(
         last: None,
     };
     let mut monitor: Monitor = scenario.monitor()?;
+    let reference = scenario.reference.clone();
+    let mut targets = |t: f64| {
+        clock.set(t);
+        reference.sample(t)
+    };
     let out = simulate(
         &mut checked,
+        &mut targets,
         &mut monitor,
         &scenario.q0,
         &scenario.simulation,

@@ -17,7 +17,7 @@ use nalgebra::{Matrix3, Vector3};
 use crate::error::{Error, Result};
 use crate::kinematics::{Kinematics, TaskRows};
 use crate::math::{log_so3, wrap_angle};
-use crate::trajectory::ReferenceSample;
+use crate::target::Target;
 
 /// An EE tracking task.
 #[derive(Debug, Clone, PartialEq)]
@@ -118,7 +118,7 @@ impl Task {
     }
 
     /// The reference location ξ* in the same layout as [`Task::location`].
-    pub fn reference_location(&self, r: &ReferenceSample, out: &mut [f64]) {
+    pub fn reference_location(&self, r: &Target, out: &mut [f64]) {
         let p = r.position;
         match self.rows {
             TaskRows::Position => out[..3].copy_from_slice(p.as_slice()),
@@ -140,7 +140,7 @@ impl Task {
 
     /// Writes the error e and the velocity reference b (both length m).
     /// No allocation.
-    pub fn evaluate(&self, kin: &Kinematics, r: &ReferenceSample, e: &mut [f64], b: &mut [f64]) {
+    pub fn evaluate(&self, kin: &Kinematics, r: &Target, e: &mut [f64], b: &mut [f64]) {
         let ee = kin.ee_pose();
         let ep: Vector3<f64> = r.position - ee.translation.vector;
         let n_pos = self.position_gain.len();

@@ -1,4 +1,5 @@
-//! Reference trajectories ξ*(t) with exact derivatives ξ̇*(t) (SPEC §9).
+//! Reference trajectories ξ*(t) with exact derivatives ξ̇*(t): one way to
+//! produce the per-cycle [`Target`]s of a controller.
 //!
 //! A [`Reference`] combines a position path (world frame, m) and an
 //! orientation law (world frame). Sampling returns `p*`, `ṗ*`, `R*` and the
@@ -9,6 +10,7 @@
 use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 
 use crate::error::{Error, Result};
+pub use crate::target::Target;
 
 /// Time law `s(τ)` on τ ∈ [0, 1].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -25,20 +27,29 @@ impl TimeLaw {
     /// ds/dτ = 1 from its first instant to its last); outside it τ is
     /// clamped and ds/dτ = 0.
     pub fn eval(self, tau: f64) -> (f64, f64) {
+        let (s, ds, _) = self.eval2(tau);
+        (s, ds)
+    }
+
+    /// `(s(τ), ds/dτ, d²s/dτ²)`, with the same one-sided convention as
+    /// [`TimeLaw::eval`] (the linear law's second derivative is 0 on the
+    /// whole interval).
+    pub fn eval2(self, tau: f64) -> (f64, f64, f64) {
         if tau < 0.0 {
-            return (0.0, 0.0);
+            return (0.0, 0.0, 0.0);
         }
         if tau > 1.0 {
-            return (1.0, 0.0);
+            return (1.0, 0.0, 0.0);
         }
         match self {
-            TimeLaw::Linear => (tau, 1.0),
+            TimeLaw::Linear => (tau, 1.0, 0.0),
             TimeLaw::Quintic => {
                 let t2 = tau * tau;
                 let t3 = t2 * tau;
                 (
                     10.0 * t3 - 15.0 * t3 * tau + 6.0 * t3 * t2,
                     30.0 * t2 - 60.0 * t3 + 30.0 * t2 * t2,
+                    60.0 * tau - 180.0 * t2 + 120.0 * t3,
                 )
             }
         }
@@ -115,19 +126,6 @@ pub enum OrientationPath {
         /// Time law.
         time_law: TimeLaw,
     },
-}
-
-/// One sample of the reference.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ReferenceSample {
-    /// Desired EE position p*, world, m.
-    pub position: Vector3<f64>,
-    /// Desired EE velocity ṗ*, world, m/s.
-    pub velocity: Vector3<f64>,
-    /// Desired EE orientation R*, world.
-    pub rotation: Matrix3<f64>,
-    /// Desired angular velocity ω*, world, rad/s.
-    pub angular_velocity: Vector3<f64>,
 }
 
 /// A reference trajectory: position path and orientation law.
@@ -227,12 +225,18 @@ impl PositionPath {
 
     /// `(p*(t), ṗ*(t))`.
     pub fn sample(&self, t: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let (p, v, _) = self.sample2(t);
+        (p, v)
+    }
+
+    /// `(p*(t), ṗ*(t), p̈*(t))`, exact (the time laws' own derivatives).
+    pub fn sample2(&self, t: f64) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
         let segment = |a: &Vector3<f64>, b: &Vector3<f64>, t0: f64, d: f64, law: TimeLaw| {
-            let (s, ds) = law.eval((t - t0) / d);
-            (a + (b - a) * s, (b - a) * (ds / d))
+            let (s, ds, dds) = law.eval2((t - t0) / d);
+            (a + (b - a) * s, (b - a) * (ds / d), (b - a) * (dds / (d * d)))
         };
         match self {
-            PositionPath::Constant { point } => (*point, Vector3::zeros()),
+            PositionPath::Constant { point } => (*point, Vector3::zeros(), Vector3::zeros()),
             PositionPath::Line {
                 start,
                 end,
@@ -250,7 +254,11 @@ impl PositionPath {
             } => {
                 let rate = 2.0 * std::f64::consts::PI / period;
                 let (s, c) = (phase + rate * t).sin_cos();
-                (center + (u * c + v * s) * *radius, (v * c - u * s) * (radius * rate))
+                (
+                    center + (u * c + v * s) * *radius,
+                    (v * c - u * s) * (radius * rate),
+                    -(u * c + v * s) * (radius * rate * rate),
+                )
             }
             PositionPath::Waypoints {
                 points,
@@ -307,15 +315,16 @@ impl Reference {
         self.orientation.validate()
     }
 
-    /// The reference at time t.
-    pub fn sample(&self, t: f64) -> ReferenceSample {
-        let (position, velocity) = self.position.sample(t);
+    /// The target at time t (with the exact feed-forward acceleration).
+    pub fn sample(&self, t: f64) -> Target {
+        let (position, velocity, acceleration) = self.position.sample2(t);
         let (rotation, angular_velocity) = self.orientation.sample(t);
-        ReferenceSample {
+        Target {
             position,
             velocity,
             rotation,
             angular_velocity,
+            acceleration,
         }
     }
 }

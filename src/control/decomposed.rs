@@ -16,24 +16,25 @@ use nalgebra::{DMatrix, Vector2, Vector3};
 use super::tracking::{Tracking, padded_gram};
 use super::transverse::{PlatformTracker, Pose2};
 use super::{Command, ControlStatus, Controller};
+use crate::collision::CollisionWorld;
 use crate::collision::Obstacle;
 use crate::error::{Error, Result};
 use crate::math::rot2;
 use crate::model::{MobileManipulator, PlatformGeometry};
+use crate::target::Target;
 use crate::task::Task;
-use crate::trajectory::Reference;
 
 /// Heading law θ_r(t) of the platform reference.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum HeadingLaw {
     /// Constant heading (rad).
     Constant(f64),
-    /// Along the EE reference velocity, `θ_r = atan2(ṗ*_y, ṗ*_x)` (0 while
-    /// the reference is at rest); θ̇_r by central differences (h = 1e−5 s),
-    /// one-sided next to an instant where the reference starts or stops.
+    /// Along the EE target velocity, `θ_r = atan2(ṗ*_y, ṗ*_x)` (0 while
+    /// the target is at rest); `θ̇_r = (ṗ* × p̈*)_z / ‖ṗ*_xy‖²` from the
+    /// target's feed-forward acceleration.
     Tangent,
-    /// Towards a point of the plane, `θ_r = atan2(c − p*)` (the EE reference
-    /// stands in for the platform position); θ̇_r by central differences.
+    /// Towards a point of the plane, `θ_r = atan2(c − p*)` (the EE target
+    /// stands in for the platform position); θ̇_r from ṗ*.
     /// The heading is undefined where p* reaches c, and its rate grows like
     /// ‖ṗ*‖/‖c − p*‖ near it: while the EE reference is closer than
     /// `min_distance` to c, the cycle is a safe stop (u = 0, status
@@ -74,59 +75,47 @@ pub struct PlatformPlanner {
 }
 
 impl PlatformPlanner {
-    fn heading_at(&self, reference: &Reference, t: f64) -> f64 {
-        let s = reference.sample(t);
+    /// θ_r and θ̇_r for a target (see [`HeadingLaw`]), exact: the tangent
+    /// rate is `θ̇ = (ṗ* × p̈*)_z / ‖ṗ*_xy‖²`, the facing rate
+    /// `θ̇ = (d × (−ṗ*))_z / ‖d‖²` with `d = c − p*`.
+    fn heading(&self, s: &Target) -> (f64, f64) {
         match self.heading {
-            HeadingLaw::Constant(a) => a,
+            HeadingLaw::Constant(a) => (a, 0.0),
             HeadingLaw::Tangent => {
-                if s.velocity.xy().norm() < 1e-12 {
-                    0.0
+                let v = s.velocity.xy();
+                let n2 = v.norm_squared();
+                if v.norm() < 1e-12 {
+                    (0.0, 0.0)
                 } else {
-                    s.velocity.y.atan2(s.velocity.x)
+                    let a = s.acceleration.xy();
+                    (v.y.atan2(v.x), (v.x * a.y - v.y * a.x) / n2)
                 }
             }
-            HeadingLaw::Facing { point, .. } => (point[1] - s.position.y).atan2(point[0] - s.position.x),
+            HeadingLaw::Facing { point, .. } => {
+                let d = Vector2::new(point[0] - s.position.x, point[1] - s.position.y);
+                let v = s.velocity.xy();
+                let n2 = d.norm_squared();
+                let rate = if n2 > 0.0 { (d.x * -v.y - d.y * -v.x) / n2 } else { 0.0 };
+                (d.y.atan2(d.x), rate)
+            }
         }
     }
 
-    /// `(g_r, ġ_r)` at time t: `g_r = (p_r, θ_r)`, `ġ_r = (ṗ_r, θ̇_r)`.
-    pub fn sample(&self, reference: &Reference, t: f64) -> (Pose2, Vector3<f64>) {
-        let s = reference.sample(t);
-        let theta = self.heading_at(reference, t);
-        let dtheta = match self.heading {
-            HeadingLaw::Constant(_) => 0.0,
-            HeadingLaw::Tangent => {
-                // The tangent is undefined while the reference rests (before
-                // a line starts, after it ends): a difference across that
-                // edge would see a jump from 0 to the path's direction, not a
-                // rate. One-sided there, central elsewhere.
-                let h = 1e-5;
-                let moving = |t: f64| reference.sample(t).velocity.xy().norm() >= 1e-12;
-                let at = |t: f64| self.heading_at(reference, t);
-                match (moving(t - h), moving(t), moving(t + h)) {
-                    (true, _, true) => crate::math::wrap_angle(at(t + h) - at(t - h)) / (2.0 * h),
-                    (false, true, true) => crate::math::wrap_angle(at(t + h) - at(t)) / h,
-                    (true, true, false) => crate::math::wrap_angle(at(t) - at(t - h)) / h,
-                    _ => 0.0,
-                }
-            }
-            HeadingLaw::Facing { .. } => {
-                let h = 1e-5;
-                crate::math::wrap_angle(self.heading_at(reference, t + h) - self.heading_at(reference, t - h))
-                    / (2.0 * h)
-            }
-        };
+    /// `(g_r, ġ_r)` for a target: `g_r = (p_r, θ_r)`, `ġ_r = (ṗ_r, θ̇_r)`
+    /// (world frame; m, rad, m/s, rad/s).
+    pub fn sample(&self, target: &Target) -> (Pose2, Vector3<f64>) {
+        let (theta, dtheta) = self.heading(target);
         let rr0 = rot2(theta) * self.r0;
-        let p = s.position.xy() - rr0;
+        let p = target.position.xy() - rr0;
         // Jm R r0 = (−(R r0)_y, (R r0)_x)
-        let v = s.velocity.xy() - dtheta * Vector2::new(-rr0.y, rr0.x);
+        let v = target.velocity.xy() - dtheta * Vector2::new(-rr0.y, rr0.x);
         (Vector3::new(p.x, p.y, theta), Vector3::new(v.x, v.y, dtheta))
     }
 
     /// Lateral body velocity of the reference `ν_{r,y} = −sin θ_r ẋ_r + cos θ_r ẏ_r`
     /// (0 iff admissible for a unicycle), m/s.
-    pub fn lateral_velocity(&self, reference: &Reference, t: f64) -> f64 {
-        let (g, gd) = self.sample(reference, t);
+    pub fn lateral_velocity(&self, target: &Target) -> f64 {
+        let (g, gd) = self.sample(target);
         -g.z.sin() * gd.x + g.z.cos() * gd.y
     }
 }
@@ -168,7 +157,6 @@ impl DecomposedController {
     pub fn new(
         robot: &MobileManipulator,
         task: Task,
-        reference: Reference,
         obstacles: Vec<Obstacle>,
         settings: DecomposedSettings,
     ) -> Result<Self> {
@@ -209,7 +197,7 @@ impl DecomposedController {
         if !settings.alpha0.is_finite() {
             return Err(Error::param("controller.alpha0", "must be finite"));
         }
-        let tr = Tracking::new(robot, task, reference, vec![], obstacles, None)?;
+        let tr = Tracking::new(robot, task, vec![], obstacles, None)?;
         // r0: EE position in R' at q_a⁰ (mount · arm FK · tool).
         let arm_pose = robot.arm().ee_pose(&settings.preferred_arm)?;
         let r0 = (robot.mount() * arm_pose).translation.vector;
@@ -255,9 +243,9 @@ impl DecomposedController {
         self.tracker.as_ref()
     }
 
-    fn cycle(&mut self, q: &[f64], t: f64) -> Result<()> {
-        let p = self.tr.evaluate(q, t)?;
-        let sample = self.tr.reference.sample(t);
+    fn cycle(&mut self, q: &[f64], target: &Target) -> Result<()> {
+        let p = self.tr.evaluate(q, target)?;
+        let sample = *target;
         if !self.planner.heading.defined_at(&sample.position) {
             self.cmd.u.iter_mut().for_each(|v| *v = 0.0);
             self.cmd.state_rate[0] = 0.0;
@@ -266,7 +254,7 @@ impl DecomposedController {
             self.cmd.diagnostics.reference_lateral_velocity = None;
             return Ok(());
         }
-        let (g_r, gd) = self.planner.sample(&self.tr.reference, t);
+        let (g_r, gd) = self.planner.sample(target);
         self.g_r = g_r;
         let (s, c) = g_r.z.sin_cos();
         let nu_r = Vector3::new(c * gd.x + s * gd.y, -s * gd.x + c * gd.y, gd.z);
@@ -340,9 +328,22 @@ impl Controller for DecomposedController {
         self.tr.kin.robot()
     }
 
-    fn control(&mut self, q: &[f64], t: f64) -> Result<&Command> {
-        self.cycle(q, t)?;
+    fn control(&mut self, q: &[f64], target: &Target) -> Result<&Command> {
+        self.cycle(q, target)?;
         Ok(&self.cmd)
+    }
+
+    fn step(&mut self, q: &[f64], target: &Target) -> Result<&Command> {
+        self.cycle(q, target)?;
+        Ok(&self.cmd)
+    }
+
+    fn world(&self) -> &CollisionWorld {
+        &self.tr.world
+    }
+
+    fn world_mut(&mut self) -> &mut CollisionWorld {
+        &mut self.tr.world
     }
 
     fn state(&self) -> &[f64] {

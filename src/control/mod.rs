@@ -1,11 +1,18 @@
-//! Controllers: one control cycle turns the measured configuration q and
-//! the time t into a command u = (η, ζ) (SPEC §4.1).
+//! Controllers: one control cycle turns the measured configuration q and a
+//! [`Target`] for the end effector into a command u = (η, ζ)
+//! (docs/conventions.md for the layouts).
 //!
 //! Every controller implements [`Controller`]. A cycle returns `Ok(&Command)`
 //! whose `status` says how the command was obtained; `Err` is reserved for
-//! misuse (a q of the wrong length, NaN in q). A command never holds NaN.
+//! misuse (a q of the wrong length, NaN in q or in the target). A command
+//! never holds NaN.
+//!
+//! The obstacles are an input too: each controller owns a
+//! [`CollisionWorld`] ([`Controller::world_mut`]) whose obstacles are added,
+//! moved and removed between cycles through their handles.
 
 pub mod active_set;
+mod builder;
 mod certificate;
 mod decomposed;
 mod pinv;
@@ -13,17 +20,20 @@ mod qp;
 mod tracking;
 pub mod transverse;
 
+pub use builder::{DecomposedBuilder, PinvBuilder, QpBuilder};
 pub use certificate::{Certificate, primal_residual};
 
 pub use decomposed::{DecomposedController, DecomposedSettings, HeadingLaw, PlatformPlanner};
 pub use pinv::{PinvController, PinvSettings, PseudoInverse, SINGULAR_FALLBACK_MU};
 pub use qp::{
-    AccelerationLimit, Backend, ClarabelProblem, JointLimitDamper, ObstacleDamper, QpController, QpSettings, SolvedBy,
-    SolverSettings, VelocityBounds, WheelSpeedLimits,
+    AccelerationLimit, Backend, ClarabelProblem, DEFAULT_OBSTACLE_ROWS, JointLimitDamper, ObstacleDamper, QpController,
+    QpSettings, SolvedBy, SolverSettings, StuckDetection, VelocityBounds, WheelSpeedLimits,
 };
 pub use tracking::{EXACT_DISTANCE_REACH, Tracking};
 
+use crate::collision::CollisionWorld;
 use crate::error::Result;
+pub use crate::target::Target;
 
 /// The damping used by the pseudo-inverse law when none is given (μ = 0.05).
 pub fn pinv_fallback_mu() -> f64 {
@@ -74,7 +84,7 @@ pub enum QpFailure {
     /// The active-set method gave no answer and neither did Clarabel.
     ActiveSet(active_set::FailReason),
     /// Clarabel's status, when it was not `Solved`.
-    Solver(&'static str),
+    Solver(SolverFailure),
     /// The data of the cycle are not finite.
     NonFinite,
 }
@@ -87,6 +97,71 @@ impl std::fmt::Display for QpFailure {
             QpFailure::ActiveSet(r) => write!(f, "active set: {r:?}"),
             QpFailure::Solver(s) => write!(f, "Clarabel: {s}"),
             QpFailure::NonFinite => write!(f, "non-finite data"),
+        }
+    }
+}
+
+/// How Clarabel ended a solve that did not give `Solved` (its
+/// `SolverStatus`, without the solver's own type in tandem's API).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum SolverFailure {
+    /// The rows cannot all hold.
+    PrimalInfeasible,
+    /// The cost is unbounded below (cannot happen with Q ≻ 0; reported if
+    /// Clarabel says so).
+    DualInfeasible,
+    /// Solved to reduced accuracy.
+    AlmostSolved,
+    /// Infeasible to reduced accuracy.
+    AlmostPrimalInfeasible,
+    /// Unbounded to reduced accuracy.
+    AlmostDualInfeasible,
+    /// The iteration cap was reached.
+    MaxIterations,
+    /// The time limit was reached.
+    MaxTime,
+    /// A numerical error (e.g. a failed factorisation).
+    NumericalError,
+    /// The iterates stopped improving.
+    InsufficientProgress,
+    /// Any other status.
+    Other,
+}
+
+impl std::fmt::Display for SolverFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let s = match self {
+            SolverFailure::PrimalInfeasible => "PrimalInfeasible",
+            SolverFailure::DualInfeasible => "DualInfeasible",
+            SolverFailure::AlmostSolved => "AlmostSolved",
+            SolverFailure::AlmostPrimalInfeasible => "AlmostPrimalInfeasible",
+            SolverFailure::AlmostDualInfeasible => "AlmostDualInfeasible",
+            SolverFailure::MaxIterations => "MaxIterations",
+            SolverFailure::MaxTime => "MaxTime",
+            SolverFailure::NumericalError => "NumericalError",
+            SolverFailure::InsufficientProgress => "InsufficientProgress",
+            SolverFailure::Other => "Other",
+        };
+        f.write_str(s)
+    }
+}
+
+impl std::fmt::Display for ControlStatus {
+    /// The short name of [`ControlStatus::name`]; a fallback adds why and
+    /// what it does not satisfy, e.g.
+    /// `fallback_box_only (infeasible; unmet: obstacles)`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ControlStatus::FellBack { reason, unmet, .. } => {
+                write!(f, "{} ({reason}", self.name())?;
+                if !unmet.none() {
+                    write!(f, "; unmet: {}", unmet.names())?;
+                }
+                write!(f, ")")
+            }
+            ControlStatus::Damped { mu2 } => write!(f, "damped (μ² = {mu2:e})"),
+            other => f.write_str(other.name()),
         }
     }
 }
@@ -200,6 +275,10 @@ pub struct Diagnostics {
     /// `fallback_box_only`); `None` for the other laws and for the
     /// fallbacks that are not QPs.
     pub certificate: Option<Certificate>,
+    /// QP: the controller is stuck — the task error has stopped decreasing
+    /// while constraints bind (see [`StuckDetection`]); always false for the
+    /// other laws.
+    pub stuck: bool,
 }
 
 /// The output of a control cycle.
@@ -241,11 +320,21 @@ impl Command {
 
 /// A control law evaluated once per control cycle.
 ///
+/// # Inputs
+///
+/// A cycle reads the measured configuration q (layout of
+/// [`MobileManipulator::nq`]), the [`Target`] of the end effector and the
+/// obstacles of the controller's [`CollisionWorld`] at their current poses.
+/// There is no clock: a trajectory is followed by sampling it into targets
+/// ([`crate::target::TargetSource`]), and moving obstacles are moved by
+/// setting their poses.
+///
 /// # Evaluation and memory
 ///
-/// The law is a function of (q, t) and of the controller's *memory*: the
-/// previous step's command (acceleration limits) and anything else that
-/// must change once per control step, never per evaluation.
+/// The law is a function of (q, target, world) and of the controller's
+/// *memory*: the previous step's command (acceleration limits), the
+/// progress monitor, and anything else that must change once per control
+/// step, never per evaluation.
 ///
 /// * [`Controller::control`] evaluates the law with the memory of the last
 ///   committed step and changes no memory: it can be called any number of
@@ -265,23 +354,25 @@ pub trait Controller {
     /// The robot model.
     fn robot(&self) -> &MobileManipulator;
 
-    /// Evaluates the law at configuration q and time t with the memory of
-    /// the last committed step; changes no memory (see the trait docs).
-    fn control(&mut self, q: &[f64], t: f64) -> Result<&Command>;
+    /// Evaluates the law at configuration q for the target with the memory
+    /// of the last committed step; changes no memory (see the trait docs).
+    fn control(&mut self, q: &[f64], target: &Target) -> Result<&Command>;
 
     /// Advances the memory by one control step: `u` (length
     /// [`MobileManipulator::n_u`]) is the command applied over the step that
-    /// starts now. A no-op for controllers without memory.
+    /// starts now. The default does nothing, right for a controller without
+    /// memory.
     fn commit(&mut self, _u: &[f64]) {}
 
-    /// One control step: [`Controller::control`] at (q, t), then
-    /// [`Controller::commit`] of the command it returns. The default is
-    /// `control` alone, right for a controller without memory; a controller
-    /// with memory overrides it (as the QP controller does), and a wrapper
-    /// around one calls `control` and then `commit`.
-    fn step(&mut self, q: &[f64], t: f64) -> Result<&Command> {
-        self.control(q, t)
-    }
+    /// One control step: [`Controller::control`] at (q, target), then
+    /// [`Controller::commit`] of the command it returns.
+    fn step(&mut self, q: &[f64], target: &Target) -> Result<&Command>;
+
+    /// The collision world: the obstacles the law sees.
+    fn world(&self) -> &CollisionWorld;
+
+    /// The collision world, to add, move and remove obstacles between cycles.
+    fn world_mut(&mut self) -> &mut CollisionWorld;
 
     /// Internal state integrated with the plant (e.g. the transverse
     /// function's α); empty by default.

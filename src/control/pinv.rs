@@ -16,12 +16,13 @@ use nalgebra::{DMatrix, Matrix6, SymmetricEigen};
 
 use super::tracking::{Tracking, padded_gram};
 use super::{Command, ControlStatus, Controller};
+use crate::collision::CollisionWorld;
 use crate::collision::Obstacle;
 use crate::criteria::Criterion;
 use crate::error::{Error, Result};
 use crate::model::MobileManipulator;
+use crate::target::Target;
 use crate::task::Task;
-use crate::trajectory::Reference;
 
 /// Damping used when the exact law meets a singular J̄J̄ᵀ (μ = 0.05, SPEC §6.4).
 pub const SINGULAR_FALLBACK_MU: f64 = 0.05;
@@ -97,7 +98,6 @@ impl PinvController {
     pub fn new(
         robot: &MobileManipulator,
         task: Task,
-        reference: Reference,
         criteria: Vec<Criterion>,
         obstacles: Vec<Obstacle>,
         settings: PinvSettings,
@@ -121,7 +121,7 @@ impl PinvController {
             }
         }
         Ok(PinvController {
-            tr: Tracking::new(robot, task, reference, criteria, obstacles, None)?,
+            tr: Tracking::new(robot, task, criteria, obstacles, None)?,
             cmd: Command::zeros(robot, 0),
             settings,
         })
@@ -164,8 +164,8 @@ impl PinvController {
         v.copy_from_slice(&x.as_slice()[..v.len()]);
     }
 
-    fn cycle(&mut self, q: &[f64], t: f64) -> Result<()> {
-        let p = self.tr.evaluate(q, t)?;
+    fn cycle(&mut self, q: &[f64], target: &Target) -> Result<()> {
+        let p = self.tr.evaluate(q, target)?;
         let gnorm = self.tr.grad.iter().map(|v| v * v).sum::<f64>().sqrt();
         if gnorm > self.settings.null_space_norm_max {
             let s = self.settings.null_space_norm_max / gnorm;
@@ -250,8 +250,21 @@ impl Controller for PinvController {
         self.tr.kin.robot()
     }
 
-    fn control(&mut self, q: &[f64], t: f64) -> Result<&Command> {
-        self.cycle(q, t)?;
+    fn control(&mut self, q: &[f64], target: &Target) -> Result<&Command> {
+        self.cycle(q, target)?;
         Ok(&self.cmd)
+    }
+
+    fn step(&mut self, q: &[f64], target: &Target) -> Result<&Command> {
+        self.cycle(q, target)?;
+        Ok(&self.cmd)
+    }
+
+    fn world(&self) -> &CollisionWorld {
+        &self.tr.world
+    }
+
+    fn world_mut(&mut self) -> &mut CollisionWorld {
+        &mut self.tr.world
     }
 }

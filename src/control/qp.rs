@@ -80,17 +80,22 @@ use nalgebra::{Cholesky, Const, DMatrix, Vector6};
 use super::active_set::{DualActiveSet, Outcome};
 use super::certificate::Certificate;
 use super::tracking::{Tracking, weighted_padded_gram};
-use super::{Command, ControlStatus, Controller, Fallback, QpFailure, RowKinds};
+use super::{Command, ControlStatus, Controller, Fallback, QpFailure, RowKinds, SolverFailure};
+use crate::collision::CollisionWorld;
 use crate::collision::Obstacle;
 use crate::criteria::Criterion;
 use crate::error::{Error, Result};
 use crate::model::MobileManipulator;
+use crate::target::Target;
 use crate::task::Task;
-use crate::trajectory::Reference;
 
 /// Tolerance on a damper row for it to count as binding in
 /// [`QpController::binding_dampers`].
 pub const ROW_TOLERANCE: f64 = 1e-6;
+
+/// Obstacle rows of a QP whose world has no pair at construction and whose
+/// [`ObstacleDamper::max_rows`] is not set.
+pub const DEFAULT_OBSTACLE_ROWS: usize = 16;
 
 /// Which solver answers the QP each cycle (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -194,12 +199,15 @@ pub struct ObstacleDamper {
     pub stopping: f64,
     /// Gain ξ, 1/s.
     pub gain: f64,
-    /// Number of obstacle rows. `None`: one row per pair. `Some(k)`: k rows,
-    /// filled each cycle with the k pairs of smallest distance (a pair is
-    /// only left out while k closer pairs exist). Fewer rows make the QP
-    /// smaller; but while more than k pairs are within the influence
-    /// distance, the pairs beyond the k closest have no row, and the
-    /// stopping distance is not promised for them.
+    /// Number k of obstacle rows, fixed for the controller's life (the QP's
+    /// pattern never changes as obstacles come and go). Each cycle fills
+    /// them with the k pairs of smallest distance (a pair is only left out
+    /// while k closer pairs exist); rows without a pair are inactive
+    /// (`0 ≤ 1`). `None`: as many rows as the world has pairs at
+    /// construction, or [`DEFAULT_OBSTACLE_ROWS`] when it has none. While
+    /// more than k pairs are within the influence distance, the pairs beyond
+    /// the k closest have no row, and the stopping distance is not promised
+    /// for them.
     pub max_rows: Option<usize>,
 }
 
@@ -237,6 +245,41 @@ pub struct QpSettings {
     pub solver: SolverSettings,
     /// Damping μ of the pseudo-inverse fallback.
     pub fallback_damping: f64,
+    /// When the controller reports that it is stuck.
+    pub stuck: StuckDetection,
+}
+
+/// When a QP controller is **stuck**: the task error has not decreased over
+/// a window of committed steps while constraints bind, so the command is
+/// feasible (and may be certified) but the EE is not getting closer to its
+/// target — e.g. a base trapped between two obstacles. Reported as
+/// [`super::Diagnostics::stuck`] on each command.
+///
+/// Stuck at a cycle iff, over the last `window` committed steps and the
+/// current cycle: at least one inequality row binds at every one of them
+/// (within [`ROW_TOLERANCE`]) or the step fell back, the current task error
+/// ‖e‖ exceeds `min_error`, and it is larger than `(1 − min_decrease)` times
+/// the error at the start of the window.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StuckDetection {
+    /// Window length, in committed steps (≥ 1; default 100, 1 s at 100 Hz).
+    pub window: usize,
+    /// Relative decrease of ‖e‖ over the window below which the error is not
+    /// decreasing (in [0, 1); default 0.01).
+    pub min_decrease: f64,
+    /// ‖e‖ at or below which the task counts as reached, never stuck (m, or
+    /// m and rad for pose tasks; default 1e−3).
+    pub min_error: f64,
+}
+
+impl Default for StuckDetection {
+    fn default() -> Self {
+        StuckDetection {
+            window: 100,
+            min_decrease: 0.01,
+            min_error: 1e-3,
+        }
+    }
 }
 
 impl QpSettings {
@@ -262,6 +305,7 @@ impl QpSettings {
             acceleration: None,
             solver: SolverSettings::default(),
             fallback_damping: 0.05,
+            stuck: StuckDetection::default(),
         }
     }
 
@@ -353,6 +397,22 @@ impl QpSettings {
             }
             pos("controller.acceleration period", a.period)?;
         }
+        let st = &self.stuck;
+        if st.window == 0 {
+            return Err(Error::param("controller.stuck.window", "must be ≥ 1"));
+        }
+        if !(st.min_decrease.is_finite() && (0.0..1.0).contains(&st.min_decrease)) {
+            return Err(Error::param(
+                "controller.stuck.min_decrease",
+                format!("must be in [0, 1), got {}", st.min_decrease),
+            ));
+        }
+        if !(st.min_error.is_finite() && st.min_error >= 0.0) {
+            return Err(Error::param(
+                "controller.stuck.min_error",
+                format!("must be ≥ 0 and finite, got {}", st.min_error),
+            ));
+        }
         let s = &self.solver;
         for (n, v) in [
             ("tol_gap_abs", s.tol_gap_abs),
@@ -436,20 +496,18 @@ pub struct ClarabelProblem {
     pub offset: Vec<f64>,
 }
 
-fn status_name(s: SolverStatus) -> &'static str {
+fn status_of(s: SolverStatus) -> SolverFailure {
     match s {
-        SolverStatus::Unsolved => "Unsolved",
-        SolverStatus::Solved => "Solved",
-        SolverStatus::PrimalInfeasible => "PrimalInfeasible",
-        SolverStatus::DualInfeasible => "DualInfeasible",
-        SolverStatus::AlmostSolved => "AlmostSolved",
-        SolverStatus::AlmostPrimalInfeasible => "AlmostPrimalInfeasible",
-        SolverStatus::AlmostDualInfeasible => "AlmostDualInfeasible",
-        SolverStatus::MaxIterations => "MaxIterations",
-        SolverStatus::MaxTime => "MaxTime",
-        SolverStatus::NumericalError => "NumericalError",
-        SolverStatus::InsufficientProgress => "InsufficientProgress",
-        SolverStatus::CallbackTerminated => "CallbackTerminated",
+        SolverStatus::PrimalInfeasible => SolverFailure::PrimalInfeasible,
+        SolverStatus::DualInfeasible => SolverFailure::DualInfeasible,
+        SolverStatus::AlmostSolved => SolverFailure::AlmostSolved,
+        SolverStatus::AlmostPrimalInfeasible => SolverFailure::AlmostPrimalInfeasible,
+        SolverStatus::AlmostDualInfeasible => SolverFailure::AlmostDualInfeasible,
+        SolverStatus::MaxIterations => SolverFailure::MaxIterations,
+        SolverStatus::MaxTime => SolverFailure::MaxTime,
+        SolverStatus::NumericalError => SolverFailure::NumericalError,
+        SolverStatus::InsufficientProgress => SolverFailure::InsufficientProgress,
+        SolverStatus::Unsolved | SolverStatus::Solved | SolverStatus::CallbackTerminated => SolverFailure::Other,
     }
 }
 
@@ -551,6 +609,15 @@ pub struct QpController {
     max_violation: f64,
     active_dampers: usize,
     binding_dampers: usize,
+    /// Rows (of any kind) binding at the last command.
+    binding_rows: usize,
+    /// Progress memory for [`StuckDetection`]: (‖e‖, bound) of the last
+    /// `window` committed steps, a ring; and the first evaluation's values
+    /// since the last commit.
+    progress: Vec<(f64, bool)>,
+    progress_head: usize,
+    progress_len: usize,
+    pending: Option<(f64, bool)>,
 }
 
 impl QpController {
@@ -558,7 +625,6 @@ impl QpController {
     pub fn new(
         robot: &MobileManipulator,
         task: Task,
-        reference: Reference,
         criteria: Vec<Criterion>,
         obstacles: Vec<Obstacle>,
         settings: QpSettings,
@@ -567,12 +633,11 @@ impl QpController {
         let tr = Tracking::new(
             robot,
             task,
-            reference,
             criteria,
             obstacles,
             settings.obstacles.map(|o| o.influence),
         )?;
-        let world = tr.world.as_ref();
+        let world = &tr.world;
         let (m, n_eta, n_u) = (tr.task.dim(), robot.n_eta(), robot.n_u());
         let dm = robot.platform().mobility();
         // Row layout (fixed). A joint (or steering) damper shares the box row
@@ -612,9 +677,11 @@ impl QpController {
                 rows.push(Row::Wheel { w, upper: false });
             }
         }
-        let n_pairs = world.as_ref().map_or(0, |w| w.reports().len());
+        let n_pairs = world.reports().len();
         if let Some(o) = &settings.obstacles {
-            let n = o.max_rows.map_or(n_pairs, |k| k.min(n_pairs));
+            let n = o
+                .max_rows
+                .unwrap_or(if n_pairs > 0 { n_pairs } else { DEFAULT_OBSTACLE_ROWS });
             rows.extend((0..n).map(|slot| Row::Obstacle { slot }));
         }
         let n_in = rows.len();
@@ -690,9 +757,10 @@ impl QpController {
                 .time_limit(s.time_limit)
                 .iterative_refinement_enable(s.iterative_refinement)
                 .build()
-                .map_err(|e| Error::param("controller.solver", e.to_string()))?;
-            let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, cl)
-                .map_err(|e| Error::param("controller.solver", format!("Clarabel setup failed: {e}")))?;
+                .map_err(|e| Error::SolverSetup { reason: e.to_string() })?;
+            let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, cl).map_err(|e| Error::SolverSetup {
+                reason: format!("Clarabel: {e}"),
+            })?;
             // One solve of the placeholder data at construction: Clarabel's
             // first solve allocates its timer tables, which must not happen
             // inside a control cycle.
@@ -760,6 +828,11 @@ impl QpController {
             max_violation: 0.0,
             active_dampers: 0,
             binding_dampers: 0,
+            binding_rows: 0,
+            progress: vec![(0.0, false); settings.stuck.window],
+            progress_head: 0,
+            progress_len: 0,
+            pending: None,
             tr,
             settings,
         })
@@ -901,12 +974,15 @@ impl QpController {
         self.active_dampers = 0;
         let so = robot.steering_offset();
         let ds = robot.platform().steerability();
-        if let (Some(o), Some(w)) = (&self.settings.obstacles, self.tr.world.as_ref())
-            && let Some(k) = o.max_rows
-            && k > 0
-            && k < self.pair_order.len()
-        {
-            let reports = w.reports();
+        // The pairs in report order; when there are more than the k obstacle
+        // rows, the k closest first. (`pair_order` grows only when the world
+        // has more pairs than ever before.)
+        let n_pairs = self.tr.world.reports().len();
+        self.pair_order.clear();
+        self.pair_order.extend(0..n_pairs);
+        let k = self.rows.iter().filter(|r| matches!(r, Row::Obstacle { .. })).count();
+        if k > 0 && k < n_pairs {
+            let reports = self.tr.world.reports();
             self.pair_order
                 .select_nth_unstable_by(k - 1, |a, b| reports[*a].distance.total_cmp(&reports[*b].distance));
         }
@@ -982,14 +1058,16 @@ impl QpController {
                 }
                 Row::Obstacle { slot } => {
                     let o = self.settings.obstacles.expect("obstacle rows exist only with dampers");
-                    let pair = if o.max_rows.is_some() {
-                        self.pair_order[slot]
-                    } else {
-                        slot
-                    };
-                    let rep = &self.tr.world.as_ref().expect("obstacle rows need a world").reports()[pair];
                     self.box_rows[r] = false;
                     self.h_box[r] = f64::INFINITY;
+                    let Some(&pair) = self.pair_order.get(slot) else {
+                        // No pair for this row: inactive.
+                        self.damper_tight[r] = false;
+                        self.h[r] = 1.0;
+                        self.h_free[r] = 1.0;
+                        continue;
+                    };
+                    let rep = &self.tr.world.reports()[pair];
                     self.damper_tight[r] = rep.distance < o.influence;
                     if rep.distance < o.influence {
                         for (gc, rc) in g.iter_mut().zip(&rep.row).take(n_eta) {
@@ -1216,7 +1294,7 @@ impl QpController {
         Attempt::Failed(match status {
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => QpFailure::Infeasible,
             SolverStatus::Solved | SolverStatus::AlmostSolved if answered => failure,
-            other => QpFailure::Solver(status_name(other)),
+            other => QpFailure::Solver(status_of(other)),
         })
     }
 
@@ -1460,11 +1538,15 @@ impl QpController {
         let n_u = self.u_prev.len();
         let mut worst = f64::NEG_INFINITY;
         self.binding_dampers = 0;
+        self.binding_rows = 0;
         for (r, row) in self.rows.iter().enumerate() {
             let g = &self.g[r * n_u..(r + 1) * n_u];
             let lhs: f64 = g.iter().zip(&self.cmd.u).map(|(a, b)| a * b).sum();
             let viol = lhs - self.h[r];
             worst = worst.max(viol);
+            if g.iter().any(|v| *v != 0.0) && viol >= -ROW_TOLERANCE {
+                self.binding_rows += 1;
+            }
             let damper = matches!(row, Row::Box { .. } | Row::Obstacle { .. }) && self.damper_tight[r];
             if damper && g.iter().any(|v| *v != 0.0) && viol.abs() <= ROW_TOLERANCE {
                 self.binding_dampers += 1;
@@ -1496,8 +1578,8 @@ impl QpController {
         self.cmd.u.iter_mut().for_each(|v| *v *= scale.max(0.0));
     }
 
-    fn cycle(&mut self, q: &[f64], t: f64) -> Result<()> {
-        let p = self.tr.evaluate(q, t)?;
+    fn cycle(&mut self, q: &[f64], target: &Target) -> Result<()> {
+        let p = self.tr.evaluate(q, target)?;
         self.fill_inequalities();
         self.clarabel_called = false;
         self.clarabel_solves = 0;
@@ -1538,11 +1620,38 @@ impl QpController {
             }
         };
         self.max_violation = self.check_rows();
+        let bound = self.binding_rows > 0 || matches!(status, ControlStatus::FellBack { .. });
         self.cmd.status = status;
         self.cmd.diagnostics = self.tr.diagnostics(p);
+        let error = self.cmd.diagnostics.error_norm;
+        self.cmd.diagnostics.stuck = self.stuck(error, bound);
+        self.pending.get_or_insert((error, bound));
         self.cmd.diagnostics.solver_iterations = self.clarabel_called.then_some(self.iterations);
         self.cmd.diagnostics.certificate = certified.then_some(self.certificate);
         Ok(())
+    }
+}
+
+impl QpController {
+    /// [`StuckDetection`] at the current cycle (error ‖e‖, rows bound).
+    fn stuck(&self, error: f64, bound: bool) -> bool {
+        let st = &self.settings.stuck;
+        if self.progress_len < st.window || !bound || error <= st.min_error {
+            return false;
+        }
+        // The oldest entry is at the head of a full ring.
+        let (e_old, _) = self.progress[self.progress_head];
+        self.progress.iter().all(|(_, b)| *b) && error > (1.0 - st.min_decrease) * e_old
+    }
+
+    /// Advances the progress memory with the step's first evaluation.
+    fn record_progress(&mut self) {
+        if let Some(entry) = self.pending.take() {
+            let w = self.progress.len();
+            self.progress[self.progress_head] = entry;
+            self.progress_head = (self.progress_head + 1) % w;
+            self.progress_len = (self.progress_len + 1).min(w);
+        }
     }
 }
 
@@ -1585,8 +1694,8 @@ impl Controller for QpController {
         self.tr.kin.robot()
     }
 
-    fn control(&mut self, q: &[f64], t: f64) -> Result<&Command> {
-        self.cycle(q, t)?;
+    fn control(&mut self, q: &[f64], target: &Target) -> Result<&Command> {
+        self.cycle(q, target)?;
         Ok(&self.cmd)
     }
 
@@ -1594,11 +1703,21 @@ impl Controller for QpController {
         if u.len() == self.u_prev.len() {
             self.u_prev.copy_from_slice(u);
         }
+        self.record_progress();
     }
 
-    fn step(&mut self, q: &[f64], t: f64) -> Result<&Command> {
-        self.cycle(q, t)?;
+    fn step(&mut self, q: &[f64], target: &Target) -> Result<&Command> {
+        self.cycle(q, target)?;
         self.u_prev.copy_from_slice(&self.cmd.u);
+        self.record_progress();
         Ok(&self.cmd)
+    }
+
+    fn world(&self) -> &CollisionWorld {
+        &self.tr.world
+    }
+
+    fn world_mut(&mut self) -> &mut CollisionWorld {
+        &mut self.tr.world
     }
 }

@@ -1,7 +1,7 @@
 //! The part of a control cycle that every EE-tracking controller shares:
-//! kinematics, distances, the reference, the task error and velocity
+//! kinematics, distances, the target, the task error and velocity
 //! reference `b = ξ̇* + We`, the task Jacobian J̄ and the criterion gradient
-//! `∇_η P` (SPEC §6.1, §7.1).
+//! `∇_η P` (docs/global-law.md, docs/qp.md).
 
 use nalgebra::{DMatrix, Matrix6};
 
@@ -11,17 +11,17 @@ use crate::criteria::{Criteria, Criterion};
 use crate::error::{Error, Result};
 use crate::kinematics::Kinematics;
 use crate::model::MobileManipulator;
+use crate::target::Target;
 use crate::task::Task;
-use crate::trajectory::Reference;
 
 /// Per-cycle tracking quantities, sized at construction.
 #[derive(Debug, Clone)]
 pub struct Tracking {
     pub(crate) kin: Kinematics,
     pub(crate) task: Task,
-    pub(crate) reference: Reference,
+    pub(crate) target: Target,
     pub(crate) criteria: Criteria,
-    pub(crate) world: Option<CollisionWorld>,
+    pub(crate) world: CollisionWorld,
     pub(crate) e: Vec<f64>,
     pub(crate) b: Vec<f64>,
     pub(crate) grad: Vec<f64>,
@@ -34,11 +34,10 @@ pub struct Tracking {
 pub const EXACT_DISTANCE_REACH: f64 = 0.5;
 
 impl Tracking {
-    /// Validates the reference and the criteria, checks m ≤ Δm, and builds
-    /// the collision world when there are obstacles or self-collision pairs.
+    /// Validates the criteria, checks m ≤ Δm, and builds the collision
+    /// world (which may be empty: obstacles can be added later).
     /// `reach`: the distance below which the controller's own law uses
-    /// distance rows (e.g. the damper influence distance); `Some` adds the
-    /// requirement of obstacles.
+    /// distance rows (e.g. the damper influence distance).
     ///
     /// The world's broad-phase cutoff is the largest of `reach`, the obstacle
     /// criteria's influence distances and [`EXACT_DISTANCE_REACH`]: pairs
@@ -46,12 +45,10 @@ impl Tracking {
     pub(crate) fn new(
         robot: &MobileManipulator,
         task: Task,
-        reference: Reference,
         criteria: Vec<Criterion>,
         obstacles: Vec<Obstacle>,
         reach: Option<f64>,
     ) -> Result<Self> {
-        reference.validate()?;
         if task.dim() > robot.n_eta() {
             return Err(Error::param(
                 "task",
@@ -64,24 +61,12 @@ impl Tracking {
         }
         let kin = Kinematics::new(robot);
         let criteria = Criteria::new(criteria, &kin)?;
-        let mut world = if obstacles.is_empty() && robot.collision().self_pairs.is_empty() {
-            None
-        } else {
-            Some(CollisionWorld::new(robot, obstacles)?)
-        };
-        if let Some(w) = world.as_mut() {
-            let cutoff = criteria
-                .distance_reach()
-                .max(reach.unwrap_or(0.0))
-                .max(EXACT_DISTANCE_REACH);
-            w.set_cutoff(cutoff)?;
-        }
-        if (criteria.needs_distances() || reach.is_some()) && world.is_none() {
-            return Err(Error::param(
-                "controller",
-                "obstacle criteria or dampers need obstacles",
-            ));
-        }
+        let mut world = CollisionWorld::new(robot, obstacles)?;
+        let cutoff = criteria
+            .distance_reach()
+            .max(reach.unwrap_or(0.0))
+            .max(EXACT_DISTANCE_REACH);
+        world.set_cutoff(cutoff)?;
         let m = task.dim();
         Ok(Tracking {
             e: vec![0.0; m],
@@ -90,31 +75,22 @@ impl Tracking {
             jt: DMatrix::zeros(m, robot.n_eta()),
             kin,
             task,
-            reference,
+            target: Target::default(),
             criteria,
             world,
         })
     }
 
-    /// Updates everything at (q, t) and returns the criterion value P.
-    /// No allocation.
-    pub(crate) fn evaluate(&mut self, q: &[f64], t: f64) -> Result<f64> {
-        if !t.is_finite() {
-            return Err(Error::NonFinite {
-                what: "time t".into(),
-                index: 0,
-                value: t,
-            });
-        }
+    /// Updates everything at q for the target and returns the criterion
+    /// value P. No allocation.
+    pub(crate) fn evaluate(&mut self, q: &[f64], target: &Target) -> Result<f64> {
+        target.validate()?;
         self.kin.update(q)?;
-        if let Some(w) = self.world.as_mut() {
-            w.update(&self.kin, t)?;
-        }
-        let r = self.reference.sample(t);
-        self.task.evaluate(&self.kin, &r, &mut self.e, &mut self.b);
+        self.world.update(&self.kin)?;
+        self.target = *target;
+        self.task.evaluate(&self.kin, target, &mut self.e, &mut self.b);
         self.kin.task_jacobian_into(self.task.rows(), &mut self.jt)?;
-        self.criteria
-            .evaluate(&mut self.kin, self.world.as_ref(), &mut self.grad)
+        self.criteria.evaluate(&mut self.kin, Some(&self.world), &mut self.grad)
     }
 
     /// Diagnostics of the current cycle.
@@ -124,11 +100,12 @@ impl Tracking {
             error_norm: self.e.iter().map(|v| v * v).sum::<f64>().sqrt(),
             manipulability: self.kin.manipulability(rows),
             arm_manipulability: self.kin.arm_manipulability(rows),
-            min_distance: self.world.as_ref().and_then(|w| w.min_distance()),
+            min_distance: self.world.min_distance(),
             criterion,
             reference_lateral_velocity: None,
             solver_iterations: None,
             certificate: None,
+            stuck: false,
         }
     }
 
@@ -137,9 +114,9 @@ impl Tracking {
         &self.kin
     }
 
-    /// The collision world (when obstacles or self-collision pairs exist).
-    pub fn world(&self) -> Option<&CollisionWorld> {
-        self.world.as_ref()
+    /// The collision world (possibly empty).
+    pub fn world(&self) -> &CollisionWorld {
+        &self.world
     }
 
     /// The task.
@@ -147,9 +124,9 @@ impl Tracking {
         &self.task
     }
 
-    /// The reference trajectory.
-    pub fn reference(&self) -> &Reference {
-        &self.reference
+    /// The target of the last cycle.
+    pub fn target(&self) -> &Target {
+        &self.target
     }
 
     /// The task error e at the last cycle.
