@@ -11,9 +11,7 @@
 //! [`CollisionWorld`] ([`Controller::world_mut`]) whose obstacles are added,
 //! moved and removed between cycles through their handles.
 
-pub mod active_set;
 mod builder;
-mod certificate;
 mod decomposed;
 mod pinv;
 mod qp;
@@ -21,7 +19,8 @@ mod tracking;
 pub mod transverse;
 
 pub use builder::{DecomposedBuilder, PinvBuilder, QpBuilder};
-pub use certificate::{Certificate, primal_residual};
+pub use qp::active_set;
+pub use qp::certificate::{Certificate, primal_residual};
 
 pub use decomposed::{DecomposedController, DecomposedSettings, HeadingLaw, PlatformPlanner};
 pub use pinv::{PinvController, PinvSettings, PseudoInverse, SINGULAR_FALLBACK_MU};

@@ -43,6 +43,9 @@ impl ControllerKind {
 }
 
 /// `[controller]`: the configuration of one controller kind.
+// A configuration is built once per scenario: the size of the variants does
+// not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum ControllerConfig {
