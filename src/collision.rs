@@ -1,7 +1,7 @@
 //! Distances between robot bodies and obstacles — the only module that talks
 //! to `parry3d-f64`.
 //!
-//! Conventions (SPEC §6.3, §7.2.3): for every pair (robot body, obstacle) the
+//! Conventions (docs/global-law.md#criteria, §7.2.3): for every pair (robot body, obstacle) the
 //! report holds the **signed** distance `d` (negative = penetration depth), the
 //! witness points on both shapes, and the unit normal `n` **from the obstacle
 //! to the robot** (so `p_robot − p_obstacle = d n` when separated). The

@@ -1,7 +1,7 @@
 //! Redundancy criteria P(q) and their control-space gradients
-//! `∇_η P = Sᵀ ∇_q P` (SPEC §5.3, §6.3), shared by the controllers: the
-//! pseudo-inverse law uses `g = −∇_η P` in the null space (SPEC §6.2), the
-//! QP uses `c = ∇_η P` as its linear term (SPEC §7.1).
+//! `∇_η P = Sᵀ ∇_q P` (docs/models.md#from-configuration-gradients-to-control-space, §6.3), shared by the controllers: the
+//! pseudo-inverse law uses `g = −∇_η P` in the null space (docs/global-law.md#redundancy-term), the
+//! QP uses `c = ∇_η P` as its linear term (docs/qp.md#problem).
 //!
 //! * joint centring `P = ½ Σ ((q_ai − q̄_i)/Δ_i)²`;
 //! * manipulability `P = −w`, `−w_a` or `−w·w_a` (maximised);

@@ -179,7 +179,7 @@ pub enum Error {
     },
 
     /// A steering configuration at which the platform's Σ(β_s) loses rank
-    /// (SPEC §3.4, type (1,2) with both wheels rolling along y').
+    /// (docs/models.md#mobility-basis-per-platform-type, type (1,2) with both wheels rolling along y').
     #[error("degenerate steering configuration β_s = {beta:?}: Σ(β_s) loses rank")]
     DegenerateSteering {
         /// The offending steering angles, in rad.

@@ -1,4 +1,4 @@
-//! Per-cycle kinematics of a [`MobileManipulator`] (SPEC §2.3–§4.3).
+//! Per-cycle kinematics of a [`MobileManipulator`] (docs/models.md#geometric-jacobian–§4.3).
 //!
 //! A [`Kinematics`] workspace is built once per robot; each control cycle
 //! calls [`Kinematics::update`] with the measured configuration q, which
@@ -19,7 +19,7 @@ use crate::error::{Error, Result, check_vector};
 use crate::math::{Transform, planar_transform};
 use crate::model::{JointKind, MobileManipulator};
 
-/// Selection of twist rows forming a task (SPEC §1).
+/// Selection of twist rows forming a task (docs/conventions.md#tasks-locations-and-errors).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum TaskRows {
     /// EE position (rows vx, vy, vz), m = 3.
@@ -140,7 +140,7 @@ impl Kinematics {
     }
 
     /// Recomputes frames, EE pose and J̄_6 at configuration `q`
-    /// (layout `(x, y, θ, β_s, q_a)`, SPEC §4.1).
+    /// (layout `(x, y, θ, β_s, q_a)`, docs/models.md#variables).
     ///
     /// # Errors
     /// Wrong length, a non-finite component, or a degenerate steering
@@ -290,7 +290,7 @@ impl Kinematics {
         Ok(())
     }
 
-    /// Writes `∂J̄_6/∂q_k` (6 × Δm) into `out` (SPEC §2.4, §5.2).
+    /// Writes `∂J̄_6/∂q_k` (6 × Δm) into `out` (docs/models.md#jacobian-derivatives, §5.2).
     ///
     /// * x, y: zero (J̄ does not depend on the platform position);
     /// * θ: every column rotated, `[e_z × J_v ; e_z × J_ω]`;
@@ -399,7 +399,7 @@ impl Kinematics {
         }
     }
 
-    /// Point Jacobian of a body-fixed point (SPEC §6.3): writes `J̄_pt`
+    /// Point Jacobian of a body-fixed point (docs/global-law.md#criteria): writes `J̄_pt`
     /// (3 × Δm) such that the world velocity of the point currently at
     /// `p_world` and rigidly attached to `body` is `ṗ = J̄_pt η`.
     ///

@@ -1,10 +1,10 @@
-//! Manipulability of a wheeled mobile manipulator (SPEC §5).
+//! Manipulability of a wheeled mobile manipulator (docs/models.md#manipulability).
 //!
 //! * whole-system `w(q) = √det(J̄ J̄ᵀ)` with J̄ the selected rows of J̄_6;
 //! * arm-only `w_a(q) = √det(J_a J_aᵀ)` with J_a the arm columns;
-//! * the product `w · w_a` (SPEC §5.4).
+//! * the product `w · w_a` (docs/models.md#caveats).
 //!
-//! Gradients use Jacobi's formula (SPEC §5.2):
+//! Gradients use Jacobi's formula (docs/models.md#gradient):
 //! `∂w/∂q_k = w · tr(M⁻¹ H_k J̄ᵀ)`, `M = J̄J̄ᵀ`, `H_k = ∂J̄/∂q_k`, computed as
 //! `w · Σ_{s,c} (H_k)_{sc} (M⁻¹J̄)_{sc}`. At a singular configuration
 //! (M not positive definite) the measure is reported as 0 and its gradient
@@ -75,7 +75,7 @@ impl Kinematics {
     }
 
     /// Whole-system manipulability `w = √det(J̄J̄ᵀ)` for the selected rows
-    /// (SPEC §5.1). Independent of (x, y, θ). No allocation.
+    /// (docs/models.md#definition-and-properties). Independent of (x, y, θ). No allocation.
     pub fn manipulability(&self, rows: TaskRows) -> f64 {
         let (c0, c1) = self.column_range(Measure::Whole);
         sqrt_det_and_inverse(gram(&self.jacobian, rows.rows(), c0, c1)).map_or(0.0, |(w, _)| w)
@@ -100,9 +100,9 @@ impl Kinematics {
         }
     }
 
-    /// Gradient of a measure with respect to q (length nq, SPEC §5.2), written
+    /// Gradient of a measure with respect to q (length nq, docs/models.md#gradient), written
     /// into `grad`; returns the measure's value. The x, y, θ components are
-    /// zero up to rounding (SPEC §5.1). No allocation.
+    /// zero up to rounding (docs/models.md#definition-and-properties). No allocation.
     pub fn manipulability_gradient_into(&mut self, measure: Measure, rows: TaskRows, grad: &mut [f64]) -> Result<f64> {
         let nq = self.robot().nq();
         if grad.len() != nq {

@@ -1,4 +1,4 @@
-//! Small rigid-body helpers shared by the models (SPEC §0, §1.2).
+//! Small rigid-body helpers shared by the models (docs/conventions.md#notation, §1.2).
 //!
 //! Conventions: right-handed frames, z vertical; a transform `T_ab` maps
 //! coordinates in frame b to frame a; roll–pitch–yaw angles follow URDF
@@ -68,7 +68,7 @@ pub fn transform_from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Transform {
 }
 
 /// The modified Denavit–Hartenberg (Khalil–Kleinfinger) transform
-/// `Rx(α)·Tx(d)·Rz(θ)·Tz(r)` (SPEC §2.1).
+/// `Rx(α)·Tx(d)·Rz(θ)·Tz(r)` (docs/models.md#modified-denavit-hartenberg-parameters).
 pub fn mdh_transform(alpha: f64, d: f64, theta: f64, r: f64) -> Transform {
     let (sa, ca) = alpha.sin_cos();
     let (st, ct) = theta.sin_cos();
@@ -79,7 +79,7 @@ pub fn mdh_transform(alpha: f64, d: f64, theta: f64, r: f64) -> Transform {
     )
 }
 
-/// The platform pose transform `T_p(ξ_p) = Trans(x, y, 0)·Rz(θ)` (SPEC §2.2).
+/// The platform pose transform `T_p(ξ_p) = Trans(x, y, 0)·Rz(θ)` (docs/models.md#forward-kinematics-tool-and-mounting).
 pub fn planar_transform(x: f64, y: f64, theta: f64) -> Transform {
     let (s, c) = theta.sin_cos();
     Transform::from_parts(

@@ -297,7 +297,7 @@ pub enum PlatformSpec {
     },
 }
 
-/// One MDH row of `[arm] mdh = [...]` (SPEC §2.1).
+/// One MDH row of `[arm] mdh = [...]` (docs/models.md#modified-denavit-hartenberg-parameters).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MdhSpec {

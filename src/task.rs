@@ -1,12 +1,12 @@
 //! The end-effector task: error e and velocity reference b = ξ̇* + W e
-//! (SPEC §1, §6.1, §7.1).
+//! (docs/conventions.md#tasks-locations-and-errors, §6.1, §7.1).
 //!
 //! Rows follow [`TaskRows`] (world frame, linear rows first):
 //!
 //! * position rows: `e_p = p* − p_E`, `b_p = ṗ* + W_p e_p`;
 //! * orientation rows (pose task): `e_o = log(R* R_Eᵀ)^∨` and the exact
 //!   reference `b_o = R_E R*ᵀ ω* + k_o e_o`, which gives `ė_o = −k_o e_o`
-//!   (SPEC §1.2);
+//!   (docs/conventions.md#error-and-velocity-reference);
 //! * the planar angle row: `e_φ = wrap(φ* − φ_E)`, `b_φ = φ̇* + k_o e_φ`, with
 //!   φ the yaw of the frame's x axis.
 //!

@@ -1,4 +1,4 @@
-//! The decomposition approach (SPEC §8): a platform reference planned from
+//! The decomposition approach (docs/decomposition.md#the-decomposition-approach): a platform reference planned from
 //! the EE trajectory, tracked by a unicycle tracker (transverse functions by
 //! default, so that non-admissible references work), and an arm that
 //! compensates the rest with the platform command actually applied:
@@ -65,7 +65,7 @@ impl HeadingLaw {
     }
 }
 
-/// Plans the platform reference from the EE reference (SPEC §8.1).
+/// Plans the platform reference from the EE reference (docs/decomposition.md#platform-reference).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlatformPlanner {
     /// Heading law.

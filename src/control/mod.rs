@@ -46,7 +46,7 @@ use crate::model::MobileManipulator;
 pub enum ControlStatus {
     /// Exact law (full-rank task Jacobian, no damping).
     Exact,
-    /// Damped least squares with damping μ² (SPEC §6.4).
+    /// Damped least squares with damping μ² (docs/global-law.md#damped-least-squares).
     Damped {
         /// The damping μ² used.
         mu2: f64,

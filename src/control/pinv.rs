@@ -1,4 +1,4 @@
-//! The global approach: the closed-form pseudo-inverse law (SPEC §6).
+//! The global approach: the closed-form pseudo-inverse law (docs/global-law.md#the-global-approach-pseudo-inverse-law).
 //!
 //! ```text
 //!  η = J̄⁺ b + (I − J̄⁺J̄) g,     b = ξ̇* + W e,   g = −∇_η P = −Sᵀ∇_q P
@@ -7,7 +7,7 @@
 //!
 //! With μ = 0 and J̄ of full row rank, `J̄J̄⁺ = I` and the error obeys
 //! `ė = −W e` exactly in continuous time; the internal motion `N g`
-//! decreases P (`Ṗ_int = −‖N∇_η P‖² ≤ 0`, SPEC §6.2 — the seed's term without
+//! decreases P (`Ṗ_int = −‖N∇_η P‖² ≤ 0`, docs/global-law.md#redundancy-term — the seed's term without
 //! the gradient is corrected). Using g instead of N g gives the same η.
 //! Steering rates ζ (car-like and steered platforms) are not commanded by
 //! this law and are set to 0.
@@ -24,7 +24,7 @@ use crate::model::MobileManipulator;
 use crate::target::Target;
 use crate::task::Task;
 
-/// Damping used when the exact law meets a singular J̄J̄ᵀ (μ = 0.05, SPEC §6.4).
+/// Damping used when the exact law meets a singular J̄J̄ᵀ (μ = 0.05, docs/global-law.md#damped-least-squares).
 pub const SINGULAR_FALLBACK_MU: f64 = 0.05;
 
 /// Choice of (pseudo-)inverse.
@@ -38,7 +38,7 @@ pub enum PseudoInverse {
         /// μ ≥ 0.
         mu: f64,
     },
-    /// Variable damping on the smallest singular value (SPEC §6.4 (a)):
+    /// Variable damping on the smallest singular value (docs/global-law.md#damped-least-squares (a)):
     /// `μ² = (1 − (σ_min/ε_σ)²) μ_max²` if σ_min < ε_σ, else 0.
     Adaptive {
         /// ε_σ > 0 (default 0.05).
@@ -78,7 +78,7 @@ impl Default for PinvSettings {
     }
 }
 
-/// The closed-form global law of SPEC §6 as a [`Controller`].
+/// The closed-form global law of docs/global-law.md#the-global-approach-pseudo-inverse-law as a [`Controller`].
 #[derive(Debug, Clone)]
 pub struct PinvController {
     tr: Tracking,

@@ -1,5 +1,5 @@
 //! Morin–Samson transverse functions on SE(2) and platform trackers for the
-//! unicycle (SPEC §8.2).
+//! unicycle (docs/decomposition.md#transverse-function-controller).
 //!
 //! Group `g = (p, θ)`, `g1 g2 = (p1 + R(θ1) p2, θ1 + θ2)`; unicycle
 //! `ġ = g·(v, 0, ω)`. With the reference g_r (possibly non-admissible) and its
@@ -43,7 +43,7 @@ pub struct TransverseFunction {
 
 impl TransverseFunction {
     /// Validates ε1 > 0 (m) and 0 < ε2 < π/2 (rad; the sufficient
-    /// transversality condition of SPEC §8.2).
+    /// transversality condition of docs/decomposition.md#transverse-function-controller).
     pub fn new(eps1: f64, eps2: f64) -> Result<Self> {
         if !(eps1.is_finite() && eps1 > 0.0) {
             return Err(Error::param("controller.eps1", format!("ε1 must be > 0, got {eps1}")));
@@ -126,7 +126,7 @@ pub trait PlatformTracker: std::fmt::Debug {
     fn name(&self) -> &'static str;
 }
 
-/// The transverse-function tracker (SPEC §8.2).
+/// The transverse-function tracker (docs/decomposition.md#transverse-function-controller).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TransverseFunctionController {
     tf: TransverseFunction,
@@ -167,7 +167,7 @@ impl TransverseFunctionController {
         &self.z_bar
     }
 
-    /// z̄ from z and α (SPEC §8.2).
+    /// z̄ from z and α (docs/decomposition.md#transverse-function-controller).
     pub fn modified_error(&self, z: &Pose2, alpha: f64) -> Pose2 {
         let f = self.tf.f(alpha);
         let zt = wrap_angle(z.z - f.z);

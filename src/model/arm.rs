@@ -1,4 +1,4 @@
-//! Serial arms (SPEC §2): one [`SerialArm`] type built either from modified
+//! Serial arms (docs/models.md#serial-arm): one [`SerialArm`] type built either from modified
 //! Denavit–Hartenberg rows or from a URDF chain.
 //!
 //! Every joint is stored the same way: a constant transform `X_i` from the
@@ -81,7 +81,7 @@ pub struct Joint {
 }
 
 /// One row of a modified Denavit–Hartenberg (Khalil–Kleinfinger) table
-/// (SPEC §2.1): `^{i-1}T_i = Rx(α)·Tx(d)·Rz(θ⁰ + (1−σ)q)·Tz(r⁰ + σq)`.
+/// (docs/models.md#modified-denavit-hartenberg-parameters): `^{i-1}T_i = Rx(α)·Tx(d)·Rz(θ⁰ + (1−σ)q)·Tz(r⁰ + σq)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MdhRow {
     /// Joint kind (σ = 0 revolute, σ = 1 prismatic).
@@ -110,7 +110,7 @@ pub struct ChainLink {
 }
 
 /// A serial chain of revolute and prismatic joints with a constant tool
-/// transform (SPEC §2).
+/// transform (docs/models.md#serial-arm).
 #[derive(Debug, Clone)]
 pub struct SerialArm {
     joints: Vec<Joint>,

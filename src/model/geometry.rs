@@ -5,7 +5,7 @@
 //! * arm body i (0 = arm base) is a capsule around the segment from its frame
 //!   origin to the origin of the next joint frame (the tool origin for the
 //!   last body), with radius `link_radii[i]` — the paper's link segments
-//!   `[O_i, O_{i+1}]` (SPEC §6.3);
+//!   `[O_i, O_{i+1}]` (docs/global-law.md#criteria);
 //! * self-collision pairs name two bodies that must keep apart.
 
 use nalgebra::Vector3;

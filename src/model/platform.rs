@@ -1,7 +1,7 @@
 //! Wheeled platforms in the Campion–Bastin–d'Andréa-Novel classification
-//! (SPEC §3), plus a fixed base for arm-only use.
+//! (docs/models.md#wheeled-platforms), plus a fixed base for arm-only use.
 //!
-//! Conventions (SPEC §0, §3): the platform frame R' has x' forward and z'
+//! Conventions (docs/conventions.md#notation, §3): the platform frame R' has x' forward and z'
 //! vertical; the posture is `ξ_p = (x, y, θ)` in the world frame; the
 //! robot-frame velocity is `ν = R3(θ)ᵀ ξ̇_p = (ν_x, ν_y, ν_θ)`; the kinematic
 //! model is `ν = Σ(β_s) η_p` with `η_p ∈ R^{δ_m}` the control of mobility and
@@ -14,7 +14,7 @@ use nalgebra::{DMatrix, Matrix3xX, Vector2, Vector3};
 
 use crate::error::{Error, Result};
 
-/// The kind of one modelled wheel (SPEC §3.2).
+/// The kind of one modelled wheel (docs/models.md#wheel-types).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum WheelKind {
     /// Fixed conventional wheel: rolls along `t(β)`, no lateral slip.
@@ -53,7 +53,7 @@ pub enum PlatformGeometry {
     /// No mobility: the arm base is fixed in the world (arm-only use).
     Fixed,
     /// (3,0): three omniwheels (γ = 0) at distance `wheel_distance` from O',
-    /// at κ = 0, 2π/3, 4π/3, rolling along κ + π/2 (SPEC §3.4).
+    /// at κ = 0, 2π/3, 4π/3, rolling along κ + π/2 (docs/models.md#mobility-basis-per-platform-type).
     ThreeOmniwheels {
         /// Wheel radius r, in m.
         wheel_radius: f64,
@@ -370,7 +370,7 @@ impl Platform {
         }
     }
 
-    /// Robot-frame velocity `ν = Σ(β_s) η_p` (SPEC §3.4). `beta` has length
+    /// Robot-frame velocity `ν = Σ(β_s) η_p` (docs/models.md#mobility-basis-per-platform-type). `beta` has length
     /// δ_s and `eta_p` length δ_m (not checked here). No allocation.
     pub fn body_velocity(&self, beta: &[f64], eta_p: &[f64]) -> Vector3<f64> {
         match self.geometry {
@@ -461,7 +461,7 @@ impl Platform {
     }
 
     /// True when Σ(β_s) loses rank (type (1,2) with both wheels rolling along
-    /// y', SPEC §3.4).
+    /// y', docs/models.md#mobility-basis-per-platform-type).
     pub fn is_degenerate(&self, beta: &[f64]) -> bool {
         match self.geometry {
             PlatformGeometry::DoubleSteered { half_wheelbase: l, .. } => {
@@ -480,7 +480,7 @@ impl Platform {
 
     /// Stacked non-slip rows of fixed and steerable wheels,
     /// `C1*(β_s) = [n(β_i)ᵀ [I₂ | Jm a_i]]_i` (rows × 3), such that
-    /// `C1*(β_s) ν = 0` (SPEC §3.3). Allocates (not for the control cycle).
+    /// `C1*(β_s) ν = 0` (docs/models.md#mobility-steerability-and-the-five-types). Allocates (not for the control cycle).
     pub fn nonslip_rows(&self, beta_s: &[f64]) -> DMatrix<f64> {
         self.rows_where(beta_s, |k| matches!(k, WheelKind::Fixed | WheelKind::Steerable { .. }))
     }
@@ -506,7 +506,7 @@ impl Platform {
     }
 
     /// Degrees of mobility and steerability `(δ_m, δ_s)` computed from the
-    /// wheel list by rank (SPEC §3.3): `δ_m = 3 − rank C1*`, `δ_s = rank C1s`.
+    /// wheel list by rank (docs/models.md#mobility-steerability-and-the-five-types): `δ_m = 3 − rank C1*`, `δ_s = rank C1s`.
     pub fn classify_from_wheels(&self, beta_s: &[f64]) -> (usize, usize) {
         let rank = |m: DMatrix<f64>| if m.nrows() == 0 { 0 } else { m.rank(1e-9) };
         if matches!(self.geometry, PlatformGeometry::Fixed) {
@@ -516,7 +516,7 @@ impl Platform {
     }
 
     /// Wheel spin rates `φ̇ = W(β_s) η_p` for every wheel (rad/s), from the
-    /// rolling constraints of SPEC §3.2: `φ̇_i = t(β_i+γ_i)ᵀ v_{A_i} / (r_i cos γ_i)`
+    /// rolling constraints of docs/models.md#wheel-types: `φ̇_i = t(β_i+γ_i)ᵀ v_{A_i} / (r_i cos γ_i)`
     /// with `v_{A_i} = [I₂ | Jm a_i] Σ(β_s) η_p`. `out` has one entry per wheel.
     /// No allocation.
     pub fn wheel_rates_into(&self, beta_s: &[f64], eta_p: &[f64], out: &mut [f64]) {

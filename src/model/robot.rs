@@ -1,4 +1,4 @@
-//! The wheeled mobile manipulator: platform + constant mount + arm (SPEC §4).
+//! The wheeled mobile manipulator: platform + constant mount + arm (docs/models.md#the-wheeled-mobile-manipulator).
 //!
 //! Layouts (documented once, used everywhere):
 //!
@@ -8,7 +8,7 @@
 //! * control of manoeuvrability `u = (η_p, q̇_a, ζ_p)` ∈ R^{ΔM},
 //!   `ΔM = Δm + δ_s`, ζ_p the steering rates;
 //! * `q̇ = S(q) u` with `S = [[R3(θ)Σ(β_s), 0, 0], [0, 0, I_{δs}], [0, I_{na}, 0]]`
-//!   (SPEC §4.2).
+//!   (docs/models.md#configuration-kinematic-model).
 //!
 //! The EE pose is `^wT_E(q) = T_p(ξ_p) · T_mount · ^0T_{n_a}(q_a) · T_tool`.
 
@@ -174,7 +174,7 @@ impl MobileManipulator {
         check_vector("configuration q", q, self.nq())
     }
 
-    /// Writes `S(q)` (nq × ΔM) into `out` (SPEC §4.2). `out` must already have
+    /// Writes `S(q)` (nq × ΔM) into `out` (docs/models.md#configuration-kinematic-model). `out` must already have
     /// that shape; no allocation.
     pub fn configuration_map_into(&self, q: &[f64], out: &mut DMatrix<f64>) -> Result<()> {
         self.check_q(q)?;
@@ -304,7 +304,7 @@ impl MobileManipulator {
     }
 
     /// Largest violation of the platform's non-slip constraints by a
-    /// configuration rate q̇ (m/s): `max_i |A_i(q) q̇|` (SPEC §3.5). Zero for
+    /// configuration rate q̇ (m/s): `max_i |A_i(q) q̇|` (docs/models.md#platform-models). Zero for
     /// every `q̇ = S(q)u`.
     pub fn nonholonomic_residual(&self, q: &[f64], qdot: &[f64]) -> Result<f64> {
         self.check_q(q)?;

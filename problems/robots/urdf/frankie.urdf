@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
 <!-- Frankie: a Franka Emika Panda on a differential-drive base.
-     Written for tandem from the modified DH table of SPEC 13.1: for joint i,
+     Written for tandem from the modified DH table of docs/scenarios.md#franka-panda-arm: for joint i,
      origin rpy = (alpha_i, 0, 0) and xyz = (d_i, -r_i sin(alpha_i), r_i cos(alpha_i)),
      axis z, which equals Rx(alpha) Tx(d) Rz(q) Tz(r). Flange Tz(0.107), hand Rz(-pi/4),
      tool centre point Tz(0.1034). Inertias and meshes are omitted (kinematics only). -->

@@ -64,7 +64,7 @@ impl Default for SolverSettings {
 }
 
 /// Box bounds on u: rows `u_i ≤ upper_i` and `−u_i ≤ −lower_i` for every
-/// finite bound (SPEC §7.2.1). Units of u (m/s, rad/s).
+/// finite bound (docs/qp.md#velocity-box). Units of u (m/s, rad/s).
 #[derive(Debug, Clone, PartialEq)]
 pub struct VelocityBounds {
     /// Lower bounds (length ΔM).
@@ -73,7 +73,7 @@ pub struct VelocityBounds {
     pub upper: Vec<f64>,
 }
 
-/// Wheel spin-rate limits `±W_w(β_s) η_p ≤ Φ` for every wheel (SPEC §7.2.1;
+/// Wheel spin-rate limits `±W_w(β_s) η_p ≤ Φ` for every wheel (docs/qp.md#velocity-box;
 /// differential drive: `±(v ± bω) ≤ rΦ`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WheelSpeedLimits {
@@ -81,7 +81,7 @@ pub struct WheelSpeedLimits {
     pub max: f64,
 }
 
-/// Joint position limits as velocity dampers (SPEC §7.2.2), also applied to
+/// Joint position limits as velocity dampers (docs/qp.md#joint-and-steering-dampers), also applied to
 /// the steering angles with their limits:
 /// `−q̇_j ≤ ξ_q (q_j − q_min − ρ_s)/(ρ_i − ρ_s)` when `q_j − q_min < ρ_i`, and
 /// `q̇_j ≤ ξ_q (q_max − q_j − ρ_s)/(ρ_i − ρ_s)` when `q_max − q_j < ρ_i`.
@@ -100,7 +100,7 @@ pub struct JointLimitDamper {
 }
 
 /// Obstacle velocity dampers for every (robot body, obstacle) and
-/// self-collision pair (SPEC §7.2.3):
+/// self-collision pair (docs/qp.md#obstacle-dampers):
 /// `ḋ = row·η + offset ≥ −ξ (d − d_s)/(d_i − d_s)`, i.e.
 /// `−row·η ≤ ξ (d − d_s)/(d_i − d_s) + offset`, active when `d < d_i`.
 #[derive(Debug, Clone, Copy, PartialEq)]
