@@ -469,9 +469,8 @@ enum StatesArg {
 }
 
 fn stats(mut v: Vec<f64>) -> serde_json::Value {
-    v.sort_by(f64::total_cmp);
-    let pick = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
-    json!({ "median": pick(0.5), "p99": pick(0.99), "max": v[v.len() - 1] })
+    use tandem::sim::percentile;
+    json!({ "median": percentile(&mut v, 0.5), "p99": percentile(&mut v, 0.99), "max": percentile(&mut v, 1.0) })
 }
 
 fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Result<(), Box<dyn std::error::Error>> {

@@ -545,6 +545,18 @@ fn simulate_impl(
     Ok(SimOutcome { rows, error: None })
 }
 
+/// The p-quantile (p in [0, 1]) of a sample: its `round((n − 1)·p)`-th
+/// smallest value, the rank convention of every percentile tandem reports
+/// (the summaries' histograms use it to their 0.1 % bin resolution). Sorts
+/// `values` in place; NaN for an empty sample.
+pub fn percentile(values: &mut [f64], p: f64) -> f64 {
+    if values.is_empty() {
+        return f64::NAN;
+    }
+    values.sort_by(f64::total_cmp);
+    values[((values.len() - 1) as f64 * p.clamp(0.0, 1.0)).round() as usize]
+}
+
 /// Cycle-time statistics, µs.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct CycleTimes {
