@@ -587,7 +587,8 @@ pub struct Summary {
     pub tracking_error_max_after_transient: Option<f64>,
     /// 3 / min(W), s.
     pub transient_time: f64,
-    /// Smallest signed robot–obstacle distance, m (null without obstacles).
+    /// Smallest signed distance over the pairs (robot–obstacle and the
+    /// declared self-collision pairs), m (null without pairs).
     pub min_obstacle_distance: Option<f64>,
     /// Smallest joint-limit margin (null without finite limits).
     pub min_joint_limit_margin: Option<f64>,

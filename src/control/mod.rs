@@ -228,6 +228,19 @@ pub enum Fallback {
 }
 
 impl ControlStatus {
+    /// Whether the command is a safe stop (u = 0 because no law gave a
+    /// usable command): `safe_stop` or `fallback_safe_stop`.
+    pub fn is_safe_stop(&self) -> bool {
+        matches!(
+            self,
+            ControlStatus::SafeStop
+                | ControlStatus::FellBack {
+                    fallback: Fallback::SafeStop,
+                    ..
+                }
+        )
+    }
+
     /// Short name used in logs and summaries.
     pub fn name(&self) -> &'static str {
         match self {
@@ -257,8 +270,9 @@ pub struct Diagnostics {
     pub manipulability: f64,
     /// Arm-only manipulability w_a on the task rows.
     pub arm_manipulability: f64,
-    /// Smallest signed robot–obstacle distance (m), when distances are
-    /// computed. Exact below the controller's broad-phase cutoff (at least
+    /// Smallest signed distance over the world's pairs (m): robot–obstacle
+    /// pairs and the robot's declared self-collision pairs; `None` when there
+    /// is no pair. Exact below the controller's broad-phase cutoff (at least
     /// [`EXACT_DISTANCE_REACH`]); above it, a lower bound.
     pub min_distance: Option<f64>,
     /// Value of the criterion P.

@@ -359,7 +359,9 @@ impl Platform {
         }
     }
 
-    /// Names of the components of η_p, with units.
+    /// Names of the components of η_p, in the platform frame: `vx`, `vy`,
+    /// `v` (m/s), `omega` (rad/s), `v_steer` (m/s, speed of the steered
+    /// wheel's centre), `eta` (the (1,2) type's single mobility coordinate).
     pub fn eta_names(&self) -> &'static [&'static str] {
         match self.geometry {
             PlatformGeometry::Fixed => &[],

@@ -156,6 +156,14 @@ impl MobileManipulator {
         v
     }
 
+    /// Names of the components of u = (η, ζ): [`MobileManipulator::eta_names`]
+    /// followed by the steering rates `zeta_1`, … (rad/s).
+    pub fn u_names(&self) -> Vec<String> {
+        let mut v = self.eta_names();
+        v.extend((0..self.platform.steerability()).map(|i| format!("zeta_{}", i + 1)));
+        v
+    }
+
     /// Lower and upper bounds on η: platform velocity limits followed by the
     /// arm joint velocity limits (±q̇_max).
     pub fn eta_bounds(&self) -> (Vec<f64>, Vec<f64>) {
