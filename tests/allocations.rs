@@ -87,11 +87,11 @@ fn pseudo_inverse_and_decomposed_control_cycles_do_not_allocate() {
         let mut c = s.controller().unwrap();
         let mut q = s.q0.clone();
         let mut next = q.clone();
-        c.control(&q, 0.0).unwrap();
+        c.control(&q, &s.reference.sample(0.0)).unwrap();
         let before = allocations();
         for k in 0..200 {
             let t = k as f64 * 0.01;
-            let cmd = c.control(&q, t).unwrap();
+            let cmd = c.control(&q, &s.reference.sample(t)).unwrap();
             s.robot.integrate(&q, &cmd.u, 0.01, &mut next).unwrap();
             q.copy_from_slice(&next);
         }
@@ -145,7 +145,7 @@ fn qp_control_cycle_allocations() {
     // The saturated hard task (its hard QP is infeasible most of the run),
     // with an acceleration limit.
     let mut saturated = inline_scenario(HARD_SATURATED);
-    saturated.controller.acceleration_max = Some(tandem::problem::Gain::Scalar(3.0));
+    saturated.controller.qp_mut().unwrap().acceleration_max = Some(tandem::problem::Gain::Scalar(3.0));
     // (allocations, Clarabel solves, fallback cycles) over a run that
     // evaluates the law `stages` times per step (4: as RK4 does) and commits
     // once per step.
@@ -156,13 +156,13 @@ fn qp_control_cycle_allocations() {
         let mut q = q_start.map_or_else(|| s.q0.clone(), <[f64]>::to_vec);
         let mut next = q.clone();
         let mut u = vec![0.0; s.robot.n_u()];
-        c.control(&q, 0.0).unwrap();
+        c.control(&q, &s.reference.sample(0.0)).unwrap();
         let (mut solves, mut fallbacks) = (0, 0);
         let before = allocations();
         for k in 0..400 {
             let t = k as f64 * 0.01;
             for stage in 0..stages {
-                let cmd = c.control(&q, t + 0.0025 * stage as f64).unwrap();
+                let cmd = c.control(&q, &s.reference.sample(t + 0.0025 * stage as f64)).unwrap();
                 if stage == 0 {
                     u.copy_from_slice(&cmd.u);
                     fallbacks += usize::from(matches!(cmd.status, ControlStatus::FellBack { .. }));

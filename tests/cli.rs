@@ -1,6 +1,6 @@
 //! The `tandem` binary: default run, inspect, kinematics JSON, errors.
 
-// SPEC §4.4 values as printed there, not approximations of constants.
+// docs/models.md#worked-example-pmm-2r values as printed there, not approximations of constants.
 #![allow(clippy::approx_constant)]
 
 mod common;

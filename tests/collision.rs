@@ -46,7 +46,7 @@ fn platform_cylinder_against_obstacle_cylinder_is_the_planar_disc_distance() {
     for _ in 0..20 {
         let q = random_q(&robot, &mut rng);
         let kin = kin_at(&robot, &q);
-        world.update(&kin, 0.0).unwrap();
+        world.update(&kin).unwrap();
         let r = world
             .reports()
             .iter()
@@ -74,7 +74,7 @@ fn segment_against_ball_follows_the_clamped_projection() {
         let mut world = CollisionWorld::new(&robot, vec![obs]).unwrap();
         let q = random_q(&robot, &mut rng);
         let kin = kin_at(&robot, &q);
-        world.update(&kin, 0.0).unwrap();
+        world.update(&kin).unwrap();
         // Body link2: segment [O_2, p_E].
         let a = kin.link_frame(2).unwrap().translation.vector;
         let b = kin.ee_pose().translation.vector;
@@ -107,7 +107,7 @@ fn box_against_ball_and_penetration_sign() {
         let obs = Obstacle::new("ball", ObstacleShape::Ball { radius: 0.05 }, at(c.x, c.y, c.z));
         let mut world = CollisionWorld::new(&robot, vec![obs]).unwrap();
         let kin = kin_at(&robot, &[0.0, 0.0, 0.0, 0.3, 0.2]);
-        world.update(&kin, 0.0).unwrap();
+        world.update(&kin).unwrap();
         let h = Vector3::new(0.3, 0.2, 0.1);
         let clamped = Vector3::new(c.x.clamp(-h.x, h.x), c.y.clamp(-h.y, h.y), c.z.clamp(-h.z, h.z));
         let outside = (c - clamped).norm();
@@ -147,6 +147,16 @@ fn boxed(robot: tandem::MobileManipulator) -> tandem::MobileManipulator {
         .unwrap()
 }
 
+/// Places each obstacle of `world` at time t: `obstacles[k]` (the k-th
+/// obstacle of the world as it was added: its pose at t = 0 and its constant
+/// velocity) moved to `pose_at(t)`.
+fn place_at(world: &mut CollisionWorld, obstacles: &[Obstacle], t: f64) {
+    assert_eq!(world.n_obstacles(), obstacles.len());
+    for (k, o) in obstacles.iter().enumerate() {
+        world.set_pose(world.id(k).unwrap(), o.pose_at(t)).unwrap();
+    }
+}
+
 fn rate_check(robots: Vec<tandem::MobileManipulator>, shapes: &[ObstacleShape], tol: f64) -> usize {
     let mut checked = 0;
     for robot in robots {
@@ -165,20 +175,23 @@ fn rate_check(robots: Vec<tandem::MobileManipulator>, shapes: &[ObstacleShape], 
                     o
                 })
                 .collect();
-            let mut world = CollisionWorld::new(&robot, obstacles).unwrap();
+            let mut world = CollisionWorld::new(&robot, obstacles.clone()).unwrap();
             let q = random_q(&robot, &mut rng);
             let u = random_eta_u(&robot, &mut rng);
             let t = rng.uniform(0.0, 2.0);
             let mut kin = Kinematics::new(&robot);
             kin.update(&q).unwrap();
-            world.update(&kin, t).unwrap();
+            place_at(&mut world, &obstacles, t);
+            world.update(&kin).unwrap();
             let reports = world.reports().to_vec();
             let mut plus = world.clone();
             kin.update(&step(&robot, &q, &u, H)).unwrap();
-            plus.update(&kin, t + H).unwrap();
+            place_at(&mut plus, &obstacles, t + H);
+            plus.update(&kin).unwrap();
             let mut minus = world.clone();
             kin.update(&step(&robot, &q, &u, -H)).unwrap();
-            minus.update(&kin, t - H).unwrap();
+            place_at(&mut minus, &obstacles, t - H);
+            minus.update(&kin).unwrap();
             for (k, r) in reports.iter().enumerate() {
                 if r.distance < 0.02 || r.distance > 50.0 {
                     continue; // near contact the witness point may switch features
@@ -249,11 +262,11 @@ fn self_collision_pair_rate_matches_finite_differences() {
         let q = random_q(&robot, &mut rng);
         let u = random_eta_u(&robot, &mut rng);
         kin.update(&q).unwrap();
-        world.update(&kin, 0.0).unwrap();
+        world.update(&kin).unwrap();
         let reports = world.reports().to_vec();
         let d = |world: &mut CollisionWorld, kin: &mut Kinematics, s: f64| {
             kin.update(&step(&robot, &q, &u, s)).unwrap();
-            world.update(kin, 0.0).unwrap();
+            world.update(kin).unwrap();
             world.reports().iter().map(|r| r.distance).collect::<Vec<_>>()
         };
         let (p, m) = (d(&mut world, &mut kin, H), d(&mut world, &mut kin, -H));
@@ -320,7 +333,7 @@ fn half_space_and_polyhedron_distances() {
     );
     let mut world = CollisionWorld::new(&robot, vec![wall, tetra]).unwrap();
     let kin = kin_at(&robot, &[0.5, 0.0, 0.0, 0.0, 0.0]);
-    world.update(&kin, 0.0).unwrap();
+    world.update(&kin).unwrap();
     let platform = |o: usize| {
         world
             .reports()
@@ -396,10 +409,12 @@ fn broad_phase_bounds_far_pairs_and_keeps_near_ones_exact() {
                 at(base.x + 2.5, 0.0, 0.0),
             ));
             let mut exact = CollisionWorld::new(&robot, obstacles.clone()).unwrap();
-            let mut broad = CollisionWorld::new(&robot, obstacles).unwrap();
+            let mut broad = CollisionWorld::new(&robot, obstacles.clone()).unwrap();
             broad.set_cutoff(cutoff).unwrap();
-            exact.update(&kin, 0.7).unwrap();
-            broad.update(&kin, 0.7).unwrap();
+            place_at(&mut exact, &obstacles, 0.7);
+            place_at(&mut broad, &obstacles, 0.7);
+            exact.update(&kin).unwrap();
+            broad.update(&kin).unwrap();
             for (e, b) in exact.reports().iter().zip(broad.reports()) {
                 assert!(e.exact);
                 if !b.exact {

@@ -1,4 +1,4 @@
-//! The decomposition approach (SPEC §8, §9 "Decomposition approach",
+//! The decomposition approach (docs/decomposition.md#the-decomposition-approach, §9 "Decomposition approach",
 //! §10.11–13): transverse-function algebra and closed loop (D0), the D1/D2
 //! bounds, arm compensation, the D2-scale laws, wrap-around.
 
@@ -56,7 +56,7 @@ fn tf_closed_loop(
 
 #[test]
 fn d0_modified_error_decays_exactly() {
-    // SPEC §9 D0: p_r = (cos 0.3t + 0.2t, 0.5 sin 0.5t), θ_r = 0.4 sin 0.2t + 0.1t.
+    // docs/scenarios.md#scenarios-and-reference-robots D0: p_r = (cos 0.3t + 0.2t, 0.5 sin 0.5t), θ_r = 0.4 sin 0.2t + 0.1t.
     let reference = |t: f64| {
         (
             Vector3::new(
@@ -155,7 +155,7 @@ fn platform_errors(s: &Scenario, rows: &[LogRow]) -> Vec<(f64, f64, f64)> {
     let c = s.decomposed_controller().unwrap();
     rows.iter()
         .map(|r| {
-            let (gr, _) = c.planner().sample(&s.reference, r.t);
+            let (gr, _) = c.planner().sample(&s.reference.sample(r.t));
             let dp = ((r.q[0] - gr.x).powi(2) + (r.q[1] - gr.y).powi(2)).sqrt();
             (r.t, dp, wrap_angle(r.q[2] - gr.z).abs())
         })
@@ -166,7 +166,7 @@ fn platform_errors(s: &Scenario, rows: &[LogRow]) -> Vec<(f64, f64, f64)> {
 fn d1_admissible_reference_is_tracked_with_a_trailing_offset() {
     let s = scenario("d1_parallel.toml");
     let c = s.decomposed_controller().unwrap();
-    assert!((0..100).all(|i| c.planner().lateral_velocity(&s.reference, i as f64 * 0.4).abs() < 1e-9));
+    assert!((0..100).all(|i| c.planner().lateral_velocity(&s.reference.sample(i as f64 * 0.4)).abs() < 1e-9));
     let rows = run_scenario(&s);
     let after: Vec<_> = platform_errors(&s, &rows)
         .into_iter()
@@ -185,7 +185,7 @@ fn d2_non_admissible_reference_stays_in_the_bound_and_the_ee_is_exact() {
     let s = scenario("d2_facing.toml");
     let c = s.decomposed_controller().unwrap();
     assert!(
-        c.planner().lateral_velocity(&s.reference, 20.0).abs() > 0.05,
+        c.planner().lateral_velocity(&s.reference.sample(20.0)).abs() > 0.05,
         "the reference is sideways"
     );
     let rows = run_scenario(&s);
@@ -317,7 +317,7 @@ fn a_tangent_heading_has_a_finite_rate_where_the_line_starts_and_ends() {
     // (zero: a straight line), not the jump.
     let planner = s.decomposed_controller().unwrap().planner().clone();
     for t in [0.0, 4.0] {
-        let (_, rate) = planner.sample(&s.reference, t);
+        let (_, rate) = planner.sample(&s.reference.sample(t));
         assert!(rate.z.abs() < 1e-6, "θ̇_r({t}) = {}", rate.z);
     }
 }

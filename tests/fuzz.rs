@@ -338,9 +338,16 @@ fn exercise(scenario: &Path) {
     if let Ok(mut c) = s.controller()
         && let Ok(mut m) = s.monitor()
     {
-        let _ = tandem::sim::simulate(c.as_mut(), &mut m, &s.q0, &s.simulation, &mut |_| {});
+        let _ = tandem::sim::simulate(
+            c.as_mut(),
+            &mut s.reference.clone(),
+            &mut m,
+            &s.q0,
+            &s.simulation,
+            &mut |_| {},
+        );
     }
-    if s.controller.kind != tandem::problem::ControllerKind::Decomposed {
+    if s.controller.kind() != tandem::problem::ControllerKind::Decomposed {
         let _ = s.pinv_controller();
         let _ = s.qp_controller();
     }

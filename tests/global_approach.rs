@@ -1,5 +1,5 @@
-//! The global approach (SPEC §6, §9 "Global approach", §10.7): G0–G3b
-//! outcomes against the SPEC's prototype numbers, the projector properties,
+//! The global approach (docs/global-law.md#the-global-approach-pseudo-inverse-law, §9 "Global approach", §10.7): G0–G3b
+//! outcomes against the numbers of docs/scenarios.md, the projector properties,
 //! internal motion, criterion gradients against finite differences, and the
 //! orientation law.
 
@@ -46,7 +46,7 @@ fn g0_error_decays_exactly_and_matches_the_prototype() {
         })
         .fold(0.0, f64::max);
     assert!(worst <= 1e-8, "‖e(t) − e^(−2t)e(0)‖ = {worst:e}");
-    // First command (SPEC §9).
+    // First command (docs/scenarios.md#scenarios-and-reference-robots).
     let u0 = &rows[0].u;
     for (a, b) in u0.iter().zip([0.008708, 0.219212, -0.006157, -0.401479]) {
         assert!((a - b).abs() < 1e-6, "η(0) = {u0:?}");
@@ -138,9 +138,8 @@ fn controller_for(
     criteria: Vec<Criterion>,
     obstacles: Vec<Obstacle>,
 ) -> PinvController {
-    let reference = line_reference();
     let task = Task::new(rows, &[2.0], 2.0).unwrap();
-    PinvController::new(robot, task, reference, criteria, obstacles, PinvSettings::default()).unwrap()
+    PinvController::new(robot, task, criteria, obstacles, PinvSettings::default()).unwrap()
 }
 
 #[test]
@@ -170,11 +169,12 @@ fn projector_properties_and_internal_motion() {
             },
         ];
         let mut c = controller_for(&robot, rows, criteria, vec![]);
+        let reference = line_reference();
         let mut rng = Rng::new(61);
         for _ in 0..20 {
             let q = random_q(&robot, &mut rng);
             let t = rng.uniform(0.0, 5.0);
-            let eta = c.control(&q, t).unwrap().eta().to_vec();
+            let eta = c.control(&q, &reference.sample(t)).unwrap().eta().to_vec();
             let (pinv, n) = c.projector(0.0);
             let j = c.tracking().task_jacobian().clone();
             let m = j.nrows();
@@ -269,14 +269,14 @@ fn criterion_gradients_match_finite_differences() {
                 let u = random_eta_u(&robot, &mut rng);
                 let mut world = world_template.clone();
                 kin.update(&q).unwrap();
-                world.update(&kin, 0.0).unwrap();
+                world.update(&kin).unwrap();
                 if world.reports().iter().any(|r| r.distance < 0.05) {
                     continue;
                 }
                 crit.evaluate(&mut kin, Some(&world), &mut grad).unwrap();
                 let mut p_at = |s: f64| {
                     kin.update(&step(&robot, &q, &u, s)).unwrap();
-                    world.update(&kin, 0.0).unwrap();
+                    world.update(&kin).unwrap();
                     crit.evaluate(&mut kin, Some(&world), &mut scratch).unwrap()
                 };
                 let fd = (p_at(H) - p_at(-H)) / (2.0 * H);
@@ -306,7 +306,7 @@ fn orientation_error_decays_exactly_under_the_pose_law() {
     // A fixed-base Cartesian-spherical arm (3 prismatic + 3 revolute) has an
     // invertible pose Jacobian away from its wrist singularity; with the exact
     // feed-forward R_E R*ᵀ ω* the error log(R* R_Eᵀ) decays as e^{−k t}
-    // (SPEC §1.2, §10.10) while the reference rotates (slerp).
+    // (docs/conventions.md#error-and-velocity-reference, §10.10) while the reference rotates (slerp).
     use tandem::{JointKind, JointLimits, MdhRow, Platform, PlatformGeometry, SerialArm, Transform};
     let h = FRAC_PI_2;
     let row = |kind, alpha, theta| MdhRow {
@@ -349,16 +349,8 @@ fn orientation_error_decays_exactly_under_the_pose_law() {
     let k = 1.5;
     let task = Task::new(TaskRows::Pose, &[k], k).unwrap();
     let q0 = [0.1, 0.0, -0.1, 0.9, 0.8, -0.6];
-    let mut c = PinvController::new(
-        &robot,
-        task.clone(),
-        reference.clone(),
-        vec![],
-        vec![],
-        PinvSettings::default(),
-    )
-    .unwrap();
-    let mut m = tandem::sim::Monitor::new(&robot, task, reference, None);
+    let mut c = PinvController::new(&robot, task.clone(), vec![], vec![], PinvSettings::default()).unwrap();
+    let mut m = tandem::sim::Monitor::new(&robot, task, None);
     let settings = tandem::sim::SimSettings {
         dt: 1e-3,
         duration: 3.0,
@@ -367,7 +359,7 @@ fn orientation_error_decays_exactly_under_the_pose_law() {
     let mut e0 = None;
     let mut worst: f64 = 0.0;
     let mut kin = Kinematics::new(&robot);
-    let out = simulate(&mut c, &mut m, &q0, &settings, &mut |row| {
+    let out = simulate(&mut c, &mut reference.clone(), &mut m, &q0, &settings, &mut |row| {
         kin.update(&row.q).unwrap();
         let rs = m_ref_rotation(row.t);
         let eo = tandem::math::log_so3(&(rs * kin.ee_pose().rotation.matrix().transpose()));

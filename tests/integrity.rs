@@ -131,31 +131,31 @@ const MUTATIONS: &[Mutation] = &[
         "d2_facing.toml",
         "eps1 = 0.15",
         "eps1 = 0.15\nslack_weight = 1e6",
-        "controller.slack_weight",
+        "unknown field `slack_weight`",
     ),
     (
         "d2_facing.toml",
         "eps1 = 0.15",
         "eps1 = 0.15\npseudo_inverse = \"damped\"",
-        "controller.pseudo_inverse",
+        "unknown field `pseudo_inverse`",
     ),
     (
         "qp_q2_obstacle.toml",
         "kind = \"qp\"",
         "kind = \"qp\"\neps1 = 0.1",
-        "controller.eps1",
+        "unknown field `eps1`",
     ),
     (
         "g0_blackboard.toml",
         "kind = \"pinv\"",
         "kind = \"pinv\"\nslack_weight = 1.0",
-        "controller.slack_weight",
+        "unknown field `slack_weight`",
     ),
     (
         "g0_blackboard.toml",
         "kind = \"pinv\"",
         "kind = \"pinv\"\nheading = { kind = \"tangent\" }",
-        "controller.heading",
+        "unknown field `heading`",
     ),
     (
         "qp_q2_obstacle.toml",
@@ -667,7 +667,15 @@ fn no_panic_whatever_the_input() {
             let s = Scenario::from_toml_str(&text, &problems_dir().join(".."), Path::new("<t>"), "t").unwrap();
             let mut c = s.controller().unwrap();
             let mut mon = s.monitor().unwrap();
-            tandem::sim::simulate(c.as_mut(), &mut mon, &s.q0, &s.simulation, &mut |_| {}).unwrap();
+            tandem::sim::simulate(
+                c.as_mut(),
+                &mut s.reference.clone(),
+                &mut mon,
+                &s.q0,
+                &s.simulation,
+                &mut |_| {},
+            )
+            .unwrap();
         }
     }
     // `tandem bench` sizes are checked before anything is allocated.
@@ -822,9 +830,16 @@ fn a_long_run_is_streamed_in_bounded_memory() {
     // The same summary as from every row in memory.
     let mut c = s.controller().unwrap();
     let mut m = s.monitor().unwrap();
-    let rows = tandem::sim::simulate(c.as_mut(), &mut m, &s.q0, &s.simulation, &mut |_| {})
-        .unwrap()
-        .rows;
+    let rows = tandem::sim::simulate(
+        c.as_mut(),
+        &mut s.reference.clone(),
+        &mut m,
+        &s.q0,
+        &s.simulation,
+        &mut |_| {},
+    )
+    .unwrap()
+    .rows;
     let offline = tandem::sim::Summary::from_rows(&s.name, "pinv", &s.task, &rows, None);
     let (mut a, mut b) = (offline, report.summary.clone());
     // Wall-clock times differ from run to run.

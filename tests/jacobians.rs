@@ -1,4 +1,4 @@
-//! Every Jacobian against central finite differences (SPEC §10.2, §10.5):
+//! Every Jacobian against central finite differences (docs/testing.md#2-jacobians-by-finite-differences, §10.5):
 //! arm J, J̄ for every platform class, point Jacobians, ∂J̄/∂q, ∇w, ∇w_a,
 //! ∇(w·w_a); 20 seeded random configurations per robot.
 

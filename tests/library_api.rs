@@ -8,8 +8,8 @@ mod counting_alloc;
 use nalgebra::Vector3;
 use tandem::collision::{CollisionWorld, Obstacle, ObstacleId, ObstacleShape};
 use tandem::control::{
-    Backend, ControlStatus, Controller, DEFAULT_OBSTACLE_ROWS, DecomposedBuilder, DecomposedController,
-    PinvController, PinvSettings, PseudoInverse, QpController, QpSettings, StuckDetection, Target,
+    Backend, ControlStatus, Controller, DEFAULT_OBSTACLE_ROWS, DecomposedBuilder, DecomposedController, PinvController,
+    PinvSettings, PseudoInverse, QpController, QpSettings, StuckDetection, Target,
 };
 use tandem::kinematics::TaskRows;
 use tandem::problem::Scenario;
@@ -63,7 +63,12 @@ fn a_streamed_target_sequence_gives_the_same_run_as_the_trajectory_follower() {
     for (k, target) in stream.iter().enumerate() {
         worst = worst.max(q.iter().zip(&rows[k].q).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max));
         let cmd = robot_loop.step(&q, target).unwrap();
-        let du = cmd.u.iter().zip(&rows[k].u).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let du = cmd
+            .u
+            .iter()
+            .zip(&rows[k].u)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
         assert!(du <= 1e-12, "step {k}: |Δu| = {du:e}");
         s.robot.integrate(&q, &cmd.u, dt, &mut next).unwrap();
         q.copy_from_slice(&next);
@@ -86,7 +91,8 @@ fn a_target_that_jumps_gives_a_command_within_the_bounds() {
     kin.update(&q).unwrap();
     let p = kin.ee_pose().translation.vector;
     for (jump, feed_forward) in [(0.0, 0.0), (1.0, 0.0), (-3.0, 2.0), (50.0, -40.0)] {
-        let target = Target::at(p + Vector3::new(jump, 0.5 * jump, 0.0)).with_velocity(Vector3::new(feed_forward, 0.0, 0.0));
+        let target =
+            Target::at(p + Vector3::new(jump, 0.5 * jump, 0.0)).with_velocity(Vector3::new(feed_forward, 0.0, 0.0));
         let cmd = qp.step(&q, &target).unwrap();
         assert_eq!(cmd.status, ControlStatus::Solved, "jump {jump}");
         for (i, u) in cmd.u.iter().enumerate() {
@@ -166,7 +172,10 @@ fn obstacles_added_moved_and_removed_during_a_run_are_followed_with_a_fixed_patt
         } else if let Some(h) = id.take() {
             let removed = qp.world_mut().remove(h).unwrap();
             assert_eq!(removed.name, "seen");
-            assert!(matches!(qp.world_mut().set_pose(h, pose), Err(Error::UnknownObstacle { .. })));
+            assert!(matches!(
+                qp.world_mut().set_pose(h, pose),
+                Err(Error::UnknownObstacle { .. })
+            ));
         }
         let status = qp.step(&q, &target).unwrap().status;
         // Cycles that only move the obstacle allocate nothing (adding it
@@ -211,10 +220,16 @@ fn obstacles_added_moved_and_removed_during_a_run_are_followed_with_a_fixed_patt
         s.robot.integrate(&q, &u, dt, &mut next).unwrap();
         q.copy_from_slice(&next);
     }
-    assert!(near_cycles > 20, "the ball must come within the influence distance ({near_cycles} cycles)");
+    assert!(
+        near_cycles > 20,
+        "the ball must come within the influence distance ({near_cycles} cycles)"
+    );
     assert!(protected && d_min >= 0.1 - 1e-3, "d_min = {d_min} below d_s");
     assert!(moved_cycles > 400);
-    assert_eq!(moved_allocations, 0, "allocations over {moved_cycles} cycles that moved the obstacle");
+    assert_eq!(
+        moved_allocations, 0,
+        "allocations over {moved_cycles} cycles that moved the obstacle"
+    );
     assert_eq!(n_rows, qp.n_inequalities());
     let _ = DEFAULT_OBSTACLE_ROWS;
 }
@@ -245,7 +260,11 @@ fn with_more_pairs_than_rows_the_rows_hold_the_closest_pairs() {
     let balls: Vec<Obstacle> = (0..6)
         .map(|i| {
             let a = i as f64;
-            Obstacle::new(format!("b{i}"), ObstacleShape::Ball { radius: 0.05 }, at(0.3 + 0.1 * a, 0.35 + 0.03 * a, 0.0))
+            Obstacle::new(
+                format!("b{i}"),
+                ObstacleShape::Ball { radius: 0.05 },
+                at(0.3 + 0.1 * a, 0.35 + 0.03 * a, 0.0),
+            )
         })
         .collect();
     let mut qp = QpController::builder(&robot)
@@ -266,7 +285,11 @@ fn with_more_pairs_than_rows_the_rows_hold_the_closest_pairs() {
     let n = h.len();
     for (slot, want) in d.iter().take(2).enumerate() {
         let h_want = (want - 0.01) / (2.0 - 0.01);
-        assert!((h[n - 2 + slot] - h_want).abs() < 1e-12, "row {slot}: {} vs {h_want}", h[n - 2 + slot]);
+        assert!(
+            (h[n - 2 + slot] - h_want).abs() < 1e-12,
+            "row {slot}: {} vs {h_want}",
+            h[n - 2 + slot]
+        );
         assert!(g.row(n - 2 + slot).iter().any(|v| *v != 0.0));
     }
 }
@@ -286,14 +309,28 @@ fn the_qp_builder_defaults_are_the_documented_ones() {
         assert_eq!(&s.velocity.upper[..hi.len()], &hi[..]);
         assert!(s.joint_limits.is_none() && s.obstacles.is_none() && s.acceleration.is_none());
         assert_eq!(s.solver.backend, Backend::ActiveSet);
-        assert_eq!((s.solver.tol_gap_abs, s.solver.tol_gap_rel, s.solver.tol_feas), (1e-10, 1e-10, 1e-10));
+        assert_eq!(
+            (s.solver.tol_gap_abs, s.solver.tol_gap_rel, s.solver.tol_feas),
+            (1e-10, 1e-10, 1e-10)
+        );
         assert_eq!(s.solver.max_iter, 100);
         assert_eq!(s.fallback_damping, 0.05);
-        assert_eq!(s.stuck, StuckDetection { window: 100, min_decrease: 0.01, min_error: 1e-3 });
+        assert_eq!(
+            s.stuck,
+            StuckDetection {
+                window: 100,
+                min_decrease: 0.01,
+                min_error: 1e-3
+            }
+        );
         let qp = b.build().unwrap();
         // The default task: the EE position, gain 1 1/s (planar for pmm2r).
         let rows = qp.tracking().task().rows();
-        let want = if name == "pmm2r" { TaskRows::PlanarPosition } else { TaskRows::Position };
+        let want = if name == "pmm2r" {
+            TaskRows::PlanarPosition
+        } else {
+            TaskRows::Position
+        };
         assert_eq!(rows, want, "{name}");
         assert_eq!(qp.tracking().task().min_gain(), 1.0);
         assert_eq!(qp.tracking().task().max_gain(), 1.0);
@@ -323,7 +360,11 @@ fn the_pinv_and_decomposed_builder_defaults_are_the_documented_ones() {
     assert_eq!(d.planner().heading, tandem::control::HeadingLaw::Tangent);
     assert_eq!(d.state(), &[0.0]);
     let explicit = DecomposedController::builder(&robot)
-        .transverse(DecomposedBuilder::DEFAULT_EPS1, DecomposedBuilder::DEFAULT_EPS2, [1.0; 3])
+        .transverse(
+            DecomposedBuilder::DEFAULT_EPS1,
+            DecomposedBuilder::DEFAULT_EPS2,
+            [1.0; 3],
+        )
         .preferred_arm(
             robot
                 .arm()
@@ -352,19 +393,52 @@ fn every_invalid_builder_value_is_an_error_naming_it() {
         ("controller.slack_weight", qp().slack_weight(f64::NAN).build()),
         ("controller.weights", qp().weights(vec![1.0; nu - 1]).build()),
         ("controller.weights", qp().weights(vec![0.0; nu]).build()),
-        ("controller.velocity[0]", qp().velocity_bounds(vec![0.1; nu], vec![1.0; nu]).build()),
-        ("controller.velocity lower bounds", qp().velocity_bounds(vec![-1.0; 2], vec![1.0; nu]).build()),
+        (
+            "controller.velocity[0]",
+            qp().velocity_bounds(vec![0.1; nu], vec![1.0; nu]).build(),
+        ),
+        (
+            "controller.velocity lower bounds",
+            qp().velocity_bounds(vec![-1.0; 2], vec![1.0; nu]).build(),
+        ),
         ("controller.wheel_speed_max", qp().wheel_speed_max(Some(0.0)).build()),
-        ("controller.joint_limits", qp().joint_limit_dampers(0.1, 0.2, 1.0).build()),
-        ("controller.joint_limits.gain", qp().joint_limit_dampers(0.3, 0.1, -1.0).build()),
-        ("controller.obstacle_dampers", qp().obstacle_dampers(0.1, 0.2, 1.0).build()),
-        ("controller.obstacle_dampers.gain", qp().obstacle_dampers(0.3, 0.1, 0.0).build()),
-        ("controller.obstacle_dampers.max_rows", qp().obstacle_dampers(0.3, 0.1, 1.0).obstacle_rows(0).build()),
+        (
+            "controller.joint_limits",
+            qp().joint_limit_dampers(0.1, 0.2, 1.0).build(),
+        ),
+        (
+            "controller.joint_limits.gain",
+            qp().joint_limit_dampers(0.3, 0.1, -1.0).build(),
+        ),
+        (
+            "controller.obstacle_dampers",
+            qp().obstacle_dampers(0.1, 0.2, 1.0).build(),
+        ),
+        (
+            "controller.obstacle_dampers.gain",
+            qp().obstacle_dampers(0.3, 0.1, 0.0).build(),
+        ),
+        (
+            "controller.obstacle_dampers.max_rows",
+            qp().obstacle_dampers(0.3, 0.1, 1.0).obstacle_rows(0).build(),
+        ),
         ("controller.obstacle_dampers", qp().obstacle_rows(4).build()),
-        ("controller.acceleration_max", qp().acceleration_limit(vec![1.0; nu + 1], 0.01).build()),
-        ("controller.acceleration_max", qp().acceleration_limit(vec![-1.0; nu], 0.01).build()),
-        ("controller.acceleration period", qp().acceleration_limit(vec![1.0; nu], 0.0).build()),
-        ("controller.fallback_damping", qp().fallback_damping(f64::INFINITY).build()),
+        (
+            "controller.acceleration_max",
+            qp().acceleration_limit(vec![1.0; nu + 1], 0.01).build(),
+        ),
+        (
+            "controller.acceleration_max",
+            qp().acceleration_limit(vec![-1.0; nu], 0.01).build(),
+        ),
+        (
+            "controller.acceleration period",
+            qp().acceleration_limit(vec![1.0; nu], 0.0).build(),
+        ),
+        (
+            "controller.fallback_damping",
+            qp().fallback_damping(f64::INFINITY).build(),
+        ),
         (
             "controller.solver.max_iter",
             qp().solver(tandem::control::SolverSettings {
@@ -411,7 +485,11 @@ fn every_invalid_builder_value_is_an_error_naming_it() {
     }
     let pmm2r = load_robot("pmm2r").unwrap();
     assert_eq!(
-        param_name(QpController::builder(&pmm2r).task(Task::new(TaskRows::Pose, &[1.0], 1.0).unwrap()).build()),
+        param_name(
+            QpController::builder(&pmm2r)
+                .task(Task::new(TaskRows::Pose, &[1.0], 1.0).unwrap())
+                .build()
+        ),
         "task"
     );
     // The pseudo-inverse law.
@@ -429,13 +507,31 @@ fn every_invalid_builder_value_is_an_error_naming_it() {
     );
     // The decomposition.
     let dec = || DecomposedController::builder(&robot);
-    assert_eq!(param_name(dec().transverse(0.0, 0.3, [1.0; 3]).build()), "controller.eps1");
-    assert_eq!(param_name(dec().transverse(0.1, 2.0, [1.0; 3]).build()), "controller.eps2");
-    assert_eq!(param_name(dec().transverse(0.1, 0.3, [1.0, 0.0, 1.0]).build()), "controller.gain_k");
-    assert_eq!(param_name(dec().feasible_tracker([1.0, -1.0, 1.0]).build()), "controller.gain_k[1]");
-    assert_eq!(param_name(dec().centring_gain(-1.0).build()), "controller.centring_gain");
+    assert_eq!(
+        param_name(dec().transverse(0.0, 0.3, [1.0; 3]).build()),
+        "controller.eps1"
+    );
+    assert_eq!(
+        param_name(dec().transverse(0.1, 2.0, [1.0; 3]).build()),
+        "controller.eps2"
+    );
+    assert_eq!(
+        param_name(dec().transverse(0.1, 0.3, [1.0, 0.0, 1.0]).build()),
+        "controller.gain_k"
+    );
+    assert_eq!(
+        param_name(dec().feasible_tracker([1.0, -1.0, 1.0]).build()),
+        "controller.gain_k[1]"
+    );
+    assert_eq!(
+        param_name(dec().centring_gain(-1.0).build()),
+        "controller.centring_gain"
+    );
     assert_eq!(param_name(dec().alpha0(f64::NAN).build()), "controller.alpha0");
-    assert_eq!(param_name(dec().preferred_arm(vec![0.0; 3]).build()), "controller.preferred_arm");
+    assert_eq!(
+        param_name(dec().preferred_arm(vec![0.0; 3]).build()),
+        "controller.preferred_arm"
+    );
     assert_eq!(
         param_name(
             dec()
@@ -448,7 +544,10 @@ fn every_invalid_builder_value_is_an_error_naming_it() {
         "controller.heading.min_distance"
     );
     let omni = load_robot("omni_panda").unwrap();
-    assert_eq!(param_name(DecomposedController::builder(&omni).build()), "controller.kind");
+    assert_eq!(
+        param_name(DecomposedController::builder(&omni).build()),
+        "controller.kind"
+    );
 }
 
 #[test]
@@ -496,7 +595,10 @@ fn a_qp_blocked_by_an_obstacle_reports_stuck_and_a_free_one_does_not() {
     assert!(first.unwrap() >= 100, "{first:?}");
     assert!(e > 0.3, "the wall keeps the EE away: ‖e‖ = {e}");
     let (first, last, e) = run(vec![]);
-    assert!(first.is_none() && !last, "free: reported stuck at {first:?} (‖e‖ = {e})");
+    assert!(
+        first.is_none() && !last,
+        "free: reported stuck at {first:?} (‖e‖ = {e})"
+    );
     assert!(e < 1e-3);
 }
 
@@ -512,7 +614,10 @@ fn statuses_are_typed_values_that_display_their_names() {
             ..Default::default()
         },
     };
-    assert_eq!(s.to_string(), "fallback_box_only (Clarabel: MaxIterations; unmet: obstacles)");
+    assert_eq!(
+        s.to_string(),
+        "fallback_box_only (Clarabel: MaxIterations; unmet: obstacles)"
+    );
     let copy = s;
     assert_eq!(copy, s);
 }

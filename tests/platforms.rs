@@ -1,4 +1,4 @@
-//! Platform models (SPEC §3, §10.6): C1*(β_s)Σ(β_s) = 0, rank Σ = δ_m, the
+//! Platform models (docs/models.md#wheeled-platforms, §10.6): C1*(β_s)Σ(β_s) = 0, rank Σ = δ_m, the
 //! class computed from the wheel list, ∂Σ/∂β, A(q)S(q) = 0, wheel-rate
 //! formulas, S(q), and integration without sideways slip.
 

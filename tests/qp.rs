@@ -1,4 +1,4 @@
-//! The QP controller (SPEC §7, §9 "QP approach", §10.8–9): equivalence with
+//! The QP controller (docs/qp.md#the-qp-controller, §9 "QP approach", §10.8–9): equivalence with
 //! the closed forms T1–T3, persistent vs freshly built solver, constraint
 //! satisfaction, the Q2/Q2b/Q3 outcomes and the fallback chain.
 
@@ -7,10 +7,10 @@ mod common;
 use common::*;
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::{ProptestConfig, Strategy, prop_assert, proptest};
-use tandem::collision::{Obstacle, ObstacleShape};
+use tandem::collision::{CollisionWorld, Obstacle, ObstacleShape};
 use tandem::control::{
     Backend, ControlStatus, Controller, Fallback, ObstacleDamper, PinvController, PinvSettings, QpController,
-    QpFailure, QpSettings, SolvedBy,
+    QpFailure, QpSettings, SolvedBy, Target,
 };
 use tandem::criteria::{Criterion, CriterionKind};
 use tandem::problem::Scenario;
@@ -67,31 +67,18 @@ fn t1_hard_qp_without_inequalities_is_the_pseudo_inverse_law() {
         let robot = robot_file(file);
         let task = Task::new(rows, &[2.0], 2.0).unwrap();
         let settings = unconstrained(&robot, backend);
-        let mut qp = QpController::new(
-            &robot,
-            task.clone(),
-            line_reference(),
-            criteria(&robot, rows),
-            vec![],
-            settings,
-        )
-        .unwrap();
+        let mut qp = QpController::new(&robot, task.clone(), criteria(&robot, rows), vec![], settings).unwrap();
         assert_eq!(qp.n_inequalities(), 0);
-        let mut pinv = PinvController::new(
-            &robot,
-            task,
-            line_reference(),
-            criteria(&robot, rows),
-            vec![],
-            PinvSettings::default(),
-        )
-        .unwrap();
+        let mut pinv =
+            PinvController::new(&robot, task, criteria(&robot, rows), vec![], PinvSettings::default()).unwrap();
+        let reference = line_reference();
         let mut rng = Rng::new(81);
         for _ in 0..20 {
             let q = random_q(&robot, &mut rng);
             let t = rng.uniform(0.0, 5.0);
-            let a = qp.control(&q, t).unwrap().clone();
-            let b = pinv.control(&q, t).unwrap();
+            let target = reference.sample(t);
+            let a = qp.control(&q, &target).unwrap().clone();
+            let b = pinv.control(&q, &target).unwrap();
             assert_eq!(a.status, ControlStatus::Solved);
             let err = a.u.iter().zip(&b.u).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
             assert!(err <= 1e-7, "{file} {backend:?}: ‖η_QP − η_pinv‖∞ = {err:e}");
@@ -108,18 +95,10 @@ fn t2_weighted_hard_qp_is_the_weighted_pseudo_inverse() {
         let mut settings = unconstrained(&robot, backend);
         settings.weights = rng.vec(robot.n_u(), 0.2, 5.0);
         let task = Task::new(rows, &[2.0], 2.0).unwrap();
-        let mut qp = QpController::new(
-            &robot,
-            task,
-            line_reference(),
-            criteria(&robot, rows),
-            vec![],
-            settings.clone(),
-        )
-        .unwrap();
+        let mut qp = QpController::new(&robot, task, criteria(&robot, rows), vec![], settings.clone()).unwrap();
         for _ in 0..20 {
             let q = random_q(&robot, &mut rng);
-            let eta = DVector::from_column_slice(qp.control(&q, 1.0).unwrap().eta());
+            let eta = DVector::from_column_slice(qp.control(&q, &line_reference().sample(1.0)).unwrap().eta());
             let j = qp.tracking().task_jacobian().clone();
             let b = DVector::from_column_slice(qp.tracking().velocity_reference());
             let c = DVector::from_column_slice(qp.tracking().criterion_gradient());
@@ -146,12 +125,11 @@ fn t3_soft_qp_is_damped_least_squares_on_the_residual() {
             settings.soft_task = true;
             settings.slack_weight = lambda;
             let task = Task::new(rows, &[2.0], 2.0).unwrap();
-            let mut qp =
-                QpController::new(&robot, task, line_reference(), criteria(&robot, rows), vec![], settings).unwrap();
+            let mut qp = QpController::new(&robot, task, criteria(&robot, rows), vec![], settings).unwrap();
             let mut rng = Rng::new(83);
             for _ in 0..10 {
                 let q = random_q(&robot, &mut rng);
-                let eta = DVector::from_column_slice(qp.control(&q, 2.0).unwrap().eta());
+                let eta = DVector::from_column_slice(qp.control(&q, &line_reference().sample(2.0)).unwrap().eta());
                 let j = qp.tracking().task_jacobian().clone();
                 let b = DVector::from_column_slice(qp.tracking().velocity_reference());
                 let g = -DVector::from_column_slice(qp.tracking().criterion_gradient());
@@ -189,7 +167,7 @@ fn persistent_solver_equals_a_fresh_one_over_a_trajectory() {
     let mut worst_independent: f64 = 0.0;
     let mut binding = 0;
     drive(&s, 2400, 0.01, |k, t, q| {
-        let u = qp.control(q, t).unwrap().u.clone();
+        let u = qp.control(q, &s.reference.sample(t)).unwrap().u.clone();
         assert!(qp.clarabel_called());
         if k % 20 == 0 {
             // The same QP assembled independently (slack form over (u, δ)).
@@ -228,7 +206,7 @@ fn persistent_solver_equals_a_fresh_one_over_a_trajectory() {
     assert!(binding > 0, "the trajectory must exercise binding damper rows");
 }
 
-/// SPEC §7.4's soft QP built independently: x = (u, δ), P = blockdiag(Q, λI),
+/// docs/qp.md#clarabel-standard-form's soft QP built independently: x = (u, δ), P = blockdiag(Q, λI),
 /// A = [[J̄ 0 I], [G 0 0]], cones [Zero(m), Nonnegative(n_in)].
 fn spec_soft_qp(qp: &QpController, tol: f64) -> (Vec<f64>, clarabel::solver::SolverStatus) {
     use clarabel::algebra::CscMatrix;
@@ -270,7 +248,7 @@ fn spec_soft_qp(qp: &QpController, tol: f64) -> (Vec<f64>, clarabel::solver::Sol
 #[test]
 fn condensed_soft_qp_equals_the_spec_slack_form_with_binding_rows() {
     // The controller solves the soft QP with δ eliminated and shifted by the
-    // closed form u₀; the SPEC §7.4 form with explicit slack columns must give
+    // closed form u₀; the docs/qp.md#clarabel-standard-form form with explicit slack columns must give
     // the same u at states where inequality rows bind.
     for file in [
         "qp_q2_obstacle.toml",
@@ -284,7 +262,7 @@ fn condensed_soft_qp_equals_the_spec_slack_form_with_binding_rows() {
             let (mut worst, mut compared, mut binding): (f64, usize, usize) = (0.0, 0, 0);
             let steps = (s.simulation.duration / s.simulation.dt) as usize;
             drive(&s, steps, s.simulation.dt, |k, t, q| {
-                let cmd = qp.control(q, t).unwrap().clone();
+                let cmd = qp.control(q, &s.reference.sample(t)).unwrap().clone();
                 if k % 10 == 0 && cmd.status == ControlStatus::Solved {
                     let (u, status) = spec_soft_qp(&qp, 1e-10);
                     assert_eq!(status, clarabel::solver::SolverStatus::Solved);
@@ -379,8 +357,9 @@ fn active_set_and_clarabel_agree_and_every_command_is_certified() {
         let (mut closed, mut active, mut called, mut fell_back) = (0, 0, 0, 0);
         let steps = (s.simulation.duration / s.simulation.dt) as usize;
         drive(&s, steps, s.simulation.dt, |k, t, q| {
-            let a = fast.step(q, t).unwrap().clone();
-            let b = reference.step(q, t).unwrap().clone();
+            let target = s.reference.sample(t);
+            let a = fast.step(q, &target).unwrap().clone();
+            let b = reference.step(q, &target).unwrap().clone();
             assert_eq!(a.status.name(), b.status.name(), "{file} step {k}");
             match fast.solved_by() {
                 SolvedBy::ClosedForm => closed += 1,
@@ -463,12 +442,12 @@ fn run(s: &Scenario) -> (Vec<LogRow>, usize, usize, f64) {
         fn robot(&self) -> &tandem::MobileManipulator {
             self.qp.robot()
         }
-        fn control(&mut self, q: &[f64], t: f64) -> tandem::Result<&tandem::control::Command> {
-            self.qp.control(q, t)?;
+        fn control(&mut self, q: &[f64], target: &Target) -> tandem::Result<&tandem::control::Command> {
+            self.qp.control(q, target)?;
             *self.active += self.qp.active_dampers();
             *self.binding += usize::from(self.qp.binding_dampers() > 0);
             let cmd = self.qp.last_command();
-            assert_eq!(cmd.status, ControlStatus::Solved, "t = {t}");
+            assert_eq!(cmd.status, ControlStatus::Solved, "target p* = {}", target.position);
             let (g, h) = self.qp.inequalities();
             let lhs = &g * DVector::from_column_slice(&cmd.u);
             let violation = lhs.iter().zip(&h).map(|(l, h)| l - h).fold(f64::NEG_INFINITY, f64::max);
@@ -478,6 +457,17 @@ fn run(s: &Scenario) -> (Vec<LogRow>, usize, usize, f64) {
         fn commit(&mut self, u: &[f64]) {
             self.qp.commit(u);
         }
+        fn step(&mut self, q: &[f64], target: &Target) -> tandem::Result<&tandem::control::Command> {
+            let u = self.control(q, target)?.u.clone();
+            self.commit(&u);
+            Ok(self.qp.last_command())
+        }
+        fn world(&self) -> &CollisionWorld {
+            self.qp.world()
+        }
+        fn world_mut(&mut self) -> &mut CollisionWorld {
+            self.qp.world_mut()
+        }
     }
     let mut probe = Probe {
         qp: &mut qp,
@@ -485,7 +475,15 @@ fn run(s: &Scenario) -> (Vec<LogRow>, usize, usize, f64) {
         binding: &mut binding,
         worst: &mut worst,
     };
-    let out = simulate(&mut probe, &mut monitor, &s.q0, &s.simulation, &mut |_| {}).unwrap();
+    let out = simulate(
+        &mut probe,
+        &mut s.reference.clone(),
+        &mut monitor,
+        &s.q0,
+        &s.simulation,
+        &mut |_| {},
+    )
+    .unwrap();
     assert!(out.error.is_none());
     (out.rows, active, binding, worst)
 }
@@ -571,22 +569,14 @@ fn an_obstacle_on_the_path_with_the_hard_task_falls_back() {
     for backend in BACKENDS {
         let mut settings = settings.clone();
         settings.solver.backend = backend;
-        let mut qp = QpController::new(
-            &robot,
-            task.clone(),
-            reference.clone(),
-            vec![],
-            vec![ball.clone()],
-            settings,
-        )
-        .unwrap();
+        let mut qp = QpController::new(&robot, task.clone(), vec![], vec![ball.clone()], settings).unwrap();
         let mut q = vec![0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_4, std::f64::consts::FRAC_PI_2];
         let mut next = q.clone();
         let (mut fell_back, mut solved, mut d_min) = (0, 0, f64::INFINITY);
         for k in 0..1000 {
-            let cmd = qp.step(&q, k as f64 * 0.01).unwrap().clone();
+            let cmd = qp.step(&q, &reference.sample(k as f64 * 0.01)).unwrap().clone();
             assert!(cmd.u.iter().all(|v| v.is_finite()));
-            d_min = d_min.min(qp.tracking().world().unwrap().min_distance().unwrap());
+            d_min = d_min.min(qp.tracking().world().min_distance().unwrap());
             match cmd.status {
                 ControlStatus::FellBack {
                     fallback,
@@ -642,7 +632,7 @@ fn conflicting_inequalities_fall_back_to_the_relaxed_dampers_within_bounds() {
     let s = scenario("qp_q3_manipulability.toml");
     let mut qp = s.qp_controller().unwrap();
     let q = [0.0, 0.0, 0.0, 0.785, -1.0];
-    let cmd = qp.control(&q, 0.0).unwrap().clone();
+    let cmd = qp.control(&q, &s.reference.sample(0.0)).unwrap().clone();
     match cmd.status {
         ControlStatus::FellBack {
             fallback: Fallback::RelaxedDampers,
@@ -691,14 +681,15 @@ fn bad_qp_settings_are_rejected() {
     let mut s = base.clone();
     s.joint_limits = Some(QpSettings::joint_damper(&robot, 0.1, 0.2, 1.0));
     cases.push(("stopping ≥ influence", s));
-    let mut s = base;
-    s.obstacles = Some(ObstacleDamper {
+    // Obstacle dampers without obstacles are valid: the world is an input
+    // that may be empty at construction (obstacles come later).
+    let mut dampers_only = base;
+    dampers_only.obstacles = Some(ObstacleDamper {
         influence: 0.3,
         stopping: 0.1,
         gain: 1.0,
         max_rows: None,
     });
-    cases.push(("dampers without obstacles", s));
     let ball = || {
         vec![Obstacle::new(
             "ball",
@@ -736,13 +727,20 @@ fn bad_qp_settings_are_rejected() {
     s.joint_limits = Some(j);
     with_obstacles.push(("NaN limit", s, "q_min[1]"));
     for (what, s) in cases {
-        let err = QpController::new(&robot, task.clone(), line_reference(), vec![], vec![], s).err();
+        let err = QpController::new(&robot, task.clone(), vec![], vec![], s).err();
         assert!(err.is_some(), "{what}: accepted");
     }
     for (what, s, field) in with_obstacles {
-        let err = QpController::new(&robot, task.clone(), line_reference(), vec![], ball(), s).unwrap_err();
+        let err = QpController::new(&robot, task.clone(), vec![], ball(), s).unwrap_err();
         assert!(err.to_string().contains(field), "{what}: {err}");
     }
+    let mut qp = QpController::new(&robot, task.clone(), vec![], vec![], dampers_only)
+        .unwrap_or_else(|e| panic!("dampers without obstacles: {e}"));
+    assert_eq!(qp.tracking().world().n_obstacles(), 0);
+    let q = [0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_4, std::f64::consts::FRAC_PI_2];
+    let target = Target::at(nalgebra::Vector3::new(0.5, 0.8, 0.0));
+    let cmd = qp.step(&q, &target).unwrap();
+    assert_eq!(cmd.status, ControlStatus::Solved, "dampers without obstacles");
 }
 
 /// A PMM-2R-like robot with random geometry and a disc placed right next to
@@ -784,11 +782,11 @@ proptest! {
         // `gap`, so that the dampers must act.
         let q_start = vec![0.0, 0.0, 0.0, 0.3, 1.2];
         let path_y = {
-            let mut free = QpController::new(&robot, task.clone(), reference.clone(), vec![], vec![], QpSettings::for_robot(&robot)).unwrap();
+            let mut free = QpController::new(&robot, task.clone(), vec![], vec![], QpSettings::for_robot(&robot)).unwrap();
             let (mut q, mut next) = (q_start.clone(), q_start.clone());
             let mut best = (f64::INFINITY, 0.0);
             for k in 0..1100 {
-                let u = free.control(&q, k as f64 * 0.01).unwrap().u.clone();
+                let u = free.control(&q, &reference.sample(k as f64 * 0.01)).unwrap().u.clone();
                 robot.integrate(&q, &u, 0.01, &mut next).unwrap();
                 q.copy_from_slice(&next);
                 if (q[0] - x_obs).abs() < best.0 {
@@ -809,7 +807,7 @@ proptest! {
         settings.joint_limits = Some(jl);
         let mut world = tandem::collision::CollisionWorld::new(&robot, vec![disc.clone()]).unwrap();
         let mut kin = tandem::Kinematics::new(&robot);
-        let mut qp = QpController::new(&robot, task, reference, vec![], vec![disc], settings).unwrap();
+        let mut qp = QpController::new(&robot, task, vec![], vec![disc], settings).unwrap();
         let mut q = q_start.clone();
         let mut next = q.clone();
         let mut probe = q.clone();
@@ -817,11 +815,11 @@ proptest! {
         let mut dmin = f64::INFINITY;
         let distance = |world: &mut tandem::collision::CollisionWorld, kin: &mut tandem::Kinematics, q: &[f64]| {
             kin.update(q).unwrap();
-            world.update(kin, 0.0).unwrap();
+            world.update(kin).unwrap();
             world.min_distance().unwrap()
         };
         for k in 0..1100 {
-            let cmd = qp.step(&q, k as f64 * 0.01).unwrap().clone();
+            let cmd = qp.step(&q, &reference.sample(k as f64 * 0.01)).unwrap().clone();
             prop_assert!(cmd.status == ControlStatus::Solved, "status {:?}", cmd.status);
             let u = &cmd.u;
             // The rows built independently, from their definitions:
@@ -853,7 +851,7 @@ proptest! {
             binding += usize::from(qp.binding_dampers() > 0);
             robot.integrate(&q, u, 0.01, &mut next).unwrap();
             q.copy_from_slice(&next);
-            dmin = dmin.min(qp.tracking().world().unwrap().min_distance().unwrap());
+            dmin = dmin.min(qp.tracking().world().min_distance().unwrap());
             // Under ZOH the damper keeps q2 at least ρ_s inside its limits.
             prop_assert!(q[4] >= 0.35 - 1e-8 && q[4] <= 2.75 + 1e-8, "q2 = {} left its limits", q[4]);
         }
@@ -868,7 +866,15 @@ fn s1_qp_keeps_clear_of_the_table_where_the_pseudo_inverse_does_not() {
         let s = scenario(file);
         let mut c = s.controller().unwrap();
         let mut m = s.monitor().unwrap();
-        let out = simulate(c.as_mut(), &mut m, &s.q0, &s.simulation, &mut |_| {}).unwrap();
+        let out = simulate(
+            c.as_mut(),
+            &mut s.reference.clone(),
+            &mut m,
+            &s.q0,
+            &s.simulation,
+            &mut |_| {},
+        )
+        .unwrap();
         assert!(out.error.is_none());
         let d = out
             .rows
@@ -922,7 +928,7 @@ fn solver_table_sets_the_backend() {
         let mut qp = s.qp_controller().unwrap();
         let mut called = 0;
         drive(s, 600, s.simulation.dt, |_, t, q| {
-            let u = qp.step(q, t).unwrap().u.clone();
+            let u = qp.step(q, &s.reference.sample(t)).unwrap().u.clone();
             called += usize::from(qp.clarabel_called());
             u
         });
@@ -950,9 +956,9 @@ fn loop_state_set_replays_a_closed_loop_run_with_binding_rows() {
     let mut next = b.states[0].clone();
     for k in 0..399 {
         assert!((b.times[k] - k as f64 * LOOP_PERIOD).abs() < 1e-12);
-        let (q, t) = (b.states[k].clone(), b.times[k]);
-        let u = b.qp.control(&q, t).unwrap().u.clone();
-        let forced = b.qp_every_cycle.control(&q, t).unwrap().u.clone();
+        let (q, target) = (b.states[k].clone(), b.targets[k]);
+        let u = b.qp.control(&q, &target).unwrap().u.clone();
+        let forced = b.qp_every_cycle.control(&q, &target).unwrap().u.clone();
         active += usize::from(matches!(b.qp.solved_by(), SolvedBy::ActiveSet { .. }));
         assert_eq!(b.qp.last_command().status, ControlStatus::Solved);
         robot.integrate(&q, &u, LOOP_PERIOD, &mut next).unwrap();
@@ -978,11 +984,11 @@ fn capped_obstacle_rows_take_the_closest_pairs() {
     let mut b = tandem::benchmark::cycle_bench(&robot, 10, 16, 5, tandem::benchmark::StateSet::Saturated).unwrap();
     // 18 box rows and 8 obstacle rows, whatever the number of pairs.
     assert_eq!(b.qp.n_inequalities(), 18 + 8);
-    assert!(b.qp.tracking().world().unwrap().reports().len() > 8);
-    for q in b.states.clone() {
-        b.qp.control(&q, 0.0).unwrap();
+    assert!(b.qp.tracking().world().reports().len() > 8);
+    for (q, target) in b.states.clone().into_iter().zip(b.targets.clone()) {
+        b.qp.control(&q, &target).unwrap();
         let (g, h) = b.qp.inequalities();
-        let reports = b.qp.tracking().world().unwrap().reports();
+        let reports = b.qp.tracking().world().reports();
         let mut d: Vec<f64> = reports.iter().map(|r| r.distance).collect();
         d.sort_by(f64::total_cmp);
         // The rows that are active (h ≠ 1, the inactive value) correspond to
@@ -1113,12 +1119,20 @@ fn acceleration_limits_hold_step_to_step_under_both_integrators() {
         (tandem::sim::Integrator::Rk4, 0.5),
     ] {
         let mut s = scenario("qp_q2_obstacle.toml");
-        s.controller.acceleration_max = Some(tandem::problem::Gain::Scalar(limit));
+        s.controller.qp_mut().unwrap().acceleration_max = Some(tandem::problem::Gain::Scalar(limit));
         s.simulation.integrator = integrator;
         s.simulation.duration = 12.0;
         let mut qp = s.qp_controller().unwrap();
         let mut m = s.monitor().unwrap();
-        let out = simulate(&mut qp, &mut m, &s.q0, &s.simulation, &mut |_| {}).unwrap();
+        let out = simulate(
+            &mut qp,
+            &mut s.reference.clone(),
+            &mut m,
+            &s.q0,
+            &s.simulation,
+            &mut |_| {},
+        )
+        .unwrap();
         assert!(out.error.is_none());
         let dt = s.simulation.dt;
         let (mut limited, mut pairs, mut worst) = (0, 0, 0.0_f64);
@@ -1155,10 +1169,10 @@ fn steering_limits_damp_the_steering_rate() {
     let mut settings = QpSettings::for_robot(&robot);
     settings.soft_task = true;
     settings.joint_limits = Some(QpSettings::joint_damper(&robot, 0.2, 0.02, 1.0));
-    let mut qp = QpController::new(&robot, task, line_reference(), vec![], vec![], settings).unwrap();
+    let mut qp = QpController::new(&robot, task, vec![], vec![], settings).unwrap();
     let mut q = random_q(&robot, &mut Rng::new(5));
     q[3] = 0.55;
-    qp.control(&q, 0.0).unwrap();
+    qp.control(&q, &line_reference().sample(0.0)).unwrap();
     let (g, h) = qp.inequalities();
     let zeta = robot.n_eta();
     let row = (0..g.nrows()).find(|&r| g[(r, zeta)] > 0.5).expect("an upper row on ζ");
@@ -1182,7 +1196,7 @@ fn time_limit_applies_per_solve_not_to_the_solver_lifetime() {
     let started = std::time::Instant::now();
     let mut not_solved = 0;
     drive(&s, 4800, 0.01, |_, t, q| {
-        let cmd = qp.control(q, t).unwrap().clone();
+        let cmd = qp.control(q, &s.reference.sample(t)).unwrap().clone();
         assert!(qp.clarabel_called());
         not_solved += usize::from(cmd.status != ControlStatus::Solved);
         cmd.u
@@ -1200,7 +1214,7 @@ fn logs_and_summaries_count_the_cycles_that_call_clarabel() {
     let task = s.task.clone();
     let run = |c: &mut dyn Controller| {
         let mut m = s.monitor().unwrap();
-        let out = simulate(c, &mut m, &s.q0, &s.simulation, &mut |_| {}).unwrap();
+        let out = simulate(c, &mut s.reference.clone(), &mut m, &s.q0, &s.simulation, &mut |_| {}).unwrap();
         let summary = tandem::sim::Summary::from_rows(&s.name, c.name(), &task, &out.rows, None);
         (out.rows, summary)
     };

@@ -41,7 +41,7 @@ fn near(what: &str, got: f64, want: f64, tol: f64) {
 fn platform_offsets(s: &Scenario, rows: &[tandem::sim::LogRow], t0: f64) -> (f64, f64) {
     let c = s.decomposed_controller().unwrap();
     rows.iter().filter(|r| r.t > t0).fold((0.0, 0.0), |(dp, dth), r| {
-        let (g, _) = c.planner().sample(&s.reference, r.t);
+        let (g, _) = c.planner().sample(&s.reference.sample(r.t));
         let p = ((r.q[0] - g.x).powi(2) + (r.q[1] - g.y).powi(2)).sqrt();
         let th = tandem::math::wrap_angle(r.q[2] - g.z).abs();
         (f64::max(dp, p), f64::max(dth, th))
@@ -362,27 +362,38 @@ fn bad_scenario_input_gives_clear_errors() {
             ),
             "target",
         ),
-        (
-            "obstacle criterion without obstacles",
-            g0_text().replace(
-                "kind = \"pinv\"\n",
-                "kind = \"pinv\"\n[[controller.criteria]]\nkind = \"obstacle\"\ngain = 1.0\ninfluence_distance = 0.5\n",
-            ),
-            "obstacle",
-        ),
     ];
     for (what, text, needle) in cases {
         assert_ne!(text, g0_text(), "{what}: replacement did not apply");
         let err = load(&text).err().unwrap_or_else(|| panic!("{what}: accepted"));
         assert!(err.to_string().contains(needle), "{what}: '{err}' lacks '{needle}'");
     }
+    // An obstacle criterion without obstacles is valid: the controller's
+    // world may be empty (obstacles can be added to it later); the criterion
+    // is then zero and the law is G0's.
+    let text = g0_text().replace(
+        "kind = \"pinv\"\n",
+        "kind = \"pinv\"\n[[controller.criteria]]\nkind = \"obstacle\"\ngain = 1.0\ninfluence_distance = 0.5\n",
+    );
+    assert_ne!(text, g0_text(), "obstacle criterion: replacement did not apply");
+    let s = load(&text).unwrap_or_else(|e| panic!("obstacle criterion without obstacles: {e}"));
+    let mut c = s.controller().unwrap();
+    assert_eq!(c.world().n_obstacles(), 0);
+    let target = s.reference.sample(0.0);
+    let u = c.step(&s.q0, &target).unwrap().u.clone();
+    let plain = load(&g0_text()).unwrap();
+    let u0 = plain.controller().unwrap().step(&plain.q0, &target).unwrap().u.clone();
+    assert_eq!(u, u0, "obstacle criterion without obstacles");
 }
 
 /// A controller that behaves until t = 1 s, then commands 1e308 on every
 /// component (a user controller gone wrong), so that the state overflows.
+/// A cycle has no clock: "after t = 1 s" is "the target is past x_runaway",
+/// where the reference is at t = 1 s (its x grows strictly along the line).
 struct Runaway {
     inner: Box<dyn tandem::control::Controller>,
     cmd: tandem::control::Command,
+    x_runaway: f64,
 }
 
 impl tandem::control::Controller for Runaway {
@@ -392,13 +403,27 @@ impl tandem::control::Controller for Runaway {
     fn robot(&self) -> &tandem::MobileManipulator {
         self.inner.robot()
     }
-    fn control(&mut self, q: &[f64], t: f64) -> tandem::Result<&tandem::control::Command> {
-        let c = self.inner.control(q, t)?.clone();
+    fn control(&mut self, q: &[f64], target: &tandem::control::Target) -> tandem::Result<&tandem::control::Command> {
+        let c = self.inner.control(q, target)?.clone();
         self.cmd = c;
-        if t > 1.0 {
+        if target.position.x > self.x_runaway {
             self.cmd.u.iter_mut().for_each(|v| *v = 1e308);
         }
         Ok(&self.cmd)
+    }
+    fn commit(&mut self, u: &[f64]) {
+        self.inner.commit(u);
+    }
+    fn step(&mut self, q: &[f64], target: &tandem::control::Target) -> tandem::Result<&tandem::control::Command> {
+        let u = self.control(q, target)?.u.clone();
+        self.commit(&u);
+        Ok(&self.cmd)
+    }
+    fn world(&self) -> &tandem::collision::CollisionWorld {
+        self.inner.world()
+    }
+    fn world_mut(&mut self) -> &mut tandem::collision::CollisionWorld {
+        self.inner.world_mut()
     }
 }
 
@@ -407,7 +432,13 @@ fn a_run_that_goes_non_finite_stops_and_keeps_its_log() {
     let s = load(&g0_text()).unwrap();
     let inner = s.controller().unwrap();
     let cmd = tandem::control::Command::zeros(&s.robot, 0);
-    let mut c = Runaway { inner, cmd };
+    let (x0, x1) = (s.reference.sample(0.99).position.x, s.reference.sample(1.0).position.x);
+    assert!(x1 > x0, "the reference's x grows around t = 1 s");
+    let mut c = Runaway {
+        inner,
+        cmd,
+        x_runaway: x1,
+    };
     let dir = tmp("nonfinite");
     let report = tandem::report::run_controller_to_dir(&s, &mut c, &dir, false).unwrap();
     let err = report.outcome.error.as_ref().expect("the run must stop");
@@ -444,11 +475,19 @@ fn an_overflowing_law_falls_back_to_a_safe_stop() {
     // divergence, below); at a state whose error makes b = W·e overflow the
     // law itself gives a safe stop, u = 0, not NaN.
     let q_far = [1e300, -1e300, 0.0, 0.785, 1.57];
-    let cmd = c.control(&q_far, 0.0).unwrap();
+    let cmd = c.control(&q_far, &s.reference.sample(0.0)).unwrap();
     assert_eq!(cmd.status.name(), "safe_stop");
     assert!(cmd.u.iter().all(|v| *v == 0.0), "{:?}", cmd.u);
     let mut m = s.monitor().unwrap();
-    let out = tandem::sim::simulate(c.as_mut(), &mut m, &s.q0, &s.simulation, &mut |_| {}).unwrap();
+    let out = tandem::sim::simulate(
+        c.as_mut(),
+        &mut s.reference.clone(),
+        &mut m,
+        &s.q0,
+        &s.simulation,
+        &mut |_| {},
+    )
+    .unwrap();
     assert!(out.error.unwrap().to_string().contains("command"));
 }
 

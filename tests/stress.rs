@@ -6,7 +6,8 @@
 mod common;
 
 use common::*;
-use tandem::control::{Command, ControlStatus, Controller};
+use tandem::collision::CollisionWorld;
+use tandem::control::{Command, ControlStatus, Controller, Target};
 use tandem::stress::{CampaignOptions, StressReport, StressRobot, check_run, draw_case, run_campaign};
 
 /// Runs per robot: 4 × 520 = 2080 closed loops.
@@ -115,13 +116,24 @@ impl Controller for Lying<'_> {
     fn robot(&self) -> &tandem::MobileManipulator {
         self.inner.robot()
     }
-    fn control(&mut self, q: &[f64], t: f64) -> tandem::Result<&Command> {
-        let mut cmd = self.inner.control(q, t)?.clone();
+    fn control(&mut self, q: &[f64], target: &Target) -> tandem::Result<&Command> {
+        let mut cmd = self.inner.control(q, target)?.clone();
         cmd.status = ControlStatus::Solved;
         Ok(self.cmd.insert(cmd))
     }
     fn commit(&mut self, u: &[f64]) {
         self.inner.commit(u);
+    }
+    fn step(&mut self, q: &[f64], target: &Target) -> tandem::Result<&Command> {
+        let u = self.control(q, target)?.u.clone();
+        self.commit(&u);
+        Ok(self.cmd.as_ref().expect("control sets the command"))
+    }
+    fn world(&self) -> &CollisionWorld {
+        self.inner.world()
+    }
+    fn world_mut(&mut self) -> &mut CollisionWorld {
+        self.inner.world_mut()
     }
 }
 
@@ -131,7 +143,7 @@ fn the_checks_catch_a_controller_that_breaks_its_rows() {
     // commands are here passed off as the QP's, drives the base into it.
     // With an acceleration limit added, its command changes break that too.
     let mut s = scenario("s1_whiteboard_qp.toml");
-    s.controller.acceleration_max = Some(tandem::problem::Gain::Scalar(2.0));
+    s.controller.qp_mut().unwrap().acceleration_max = Some(tandem::problem::Gain::Scalar(2.0));
     let mut honest = s.qp_controller().unwrap();
     let clean = check_run(&s, &mut honest, None).unwrap();
     assert!(clean.violations.is_empty(), "{:?}", clean.violations.first());

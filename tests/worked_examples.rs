@@ -1,7 +1,7 @@
-//! SPEC §2.5, §4.3, §4.4, §5.1, §5.2 worked numbers and closed forms for the
+//! docs/models.md#worked-example-planar-2r, §4.3, §4.4, §5.1, §5.2 worked numbers and closed forms for the
 //! PMM-2R robot, and the invariance of w under (x, y, θ).
 
-// The numbers below are SPEC §4.4 values as printed there (6 digits), not
+// The numbers below are docs/models.md#worked-example-pmm-2r values as printed there (6 digits), not
 // approximations of constants.
 #![allow(clippy::approx_constant)]
 
@@ -72,7 +72,7 @@ fn singular_example_has_zero_manipulability() {
     let robot = tandem::MobileManipulator::from_toml_str(&text, &problems_dir()).unwrap();
     let kin = kin_at(&robot, &[0.3, -0.2, 0.0, FRAC_PI_2, 0.0]);
     assert!(kin.manipulability(TaskRows::PlanarPosition) < 1e-7);
-    // and the regular robot never loses rank for a ≠ 0 (SPEC §4.4)
+    // and the regular robot never loses rank for a ≠ 0 (docs/models.md#worked-example-pmm-2r)
     let kin = kin_at(&pmm2r(), &[0.3, -0.2, 0.0, FRAC_PI_2, 0.0]);
     assert!(kin.manipulability(TaskRows::PlanarPosition) > 0.1);
 }
@@ -86,20 +86,20 @@ fn planar_closed_forms_at_random_configurations() {
         let q = random_q(&robot, &mut rng);
         let (x, y, th, q1, q2) = (q[0], q[1], q[2], q[3], q[4]);
         let kin = kin_at(&robot, &q);
-        // FK closed form (SPEC §2.5 with mount and platform pose).
+        // FK closed form (docs/models.md#worked-example-planar-2r with mount and platform pose).
         let (c1, s1, c12, s12) = (q1.cos(), q1.sin(), (q1 + q2).cos(), (q1 + q2).sin());
         let (rx, ry) = (a + l1 * c1 + l2 * c12, l1 * s1 + l2 * s12);
         let p = kin.ee_pose().translation.vector;
         let (ct, st) = (th.cos(), th.sin());
         assert!((p.x - (x + ct * rx - st * ry)).abs() < 1e-12 && (p.y - (y + st * rx + ct * ry)).abs() < 1e-12);
-        // J̄_xy = R(θ) [[1, −r_y, −r_y, −l2 s12], [0, r_x, l1c1 + l2c12, l2 c12]] (SPEC §4.3).
+        // J̄_xy = R(θ) [[1, −r_y, −r_y, −l2 s12], [0, r_x, l1c1 + l2c12, l2 c12]] (docs/models.md#whole-system-jacobian).
         let local = Matrix2x4::new(1.0, -ry, -ry, -l2 * s12, 0.0, rx, l1 * c1 + l2 * c12, l2 * c12);
         let expected = tandem::math::rot2(th) * local;
         assert!((planar_xy(&kin) - expected).abs().max() < 1e-12);
         // The φ row: [0, 1, 1, 1].
         let j = kin.jacobian();
         assert!((j[(5, 0)]).abs() < 1e-15 && (j[(5, 1)] - 1.0).abs() < 1e-15 && (j[(5, 2)] - 1.0).abs() < 1e-15);
-        // w² by Cauchy–Binet (SPEC §5.1).
+        // w² by Cauchy–Binet (docs/models.md#definition-and-properties).
         let s2 = q2.sin();
         let w2 = rx.powi(2)
             + (l1 * c1 + l2 * c12).powi(2)

@@ -230,7 +230,15 @@ pub fn scenario(name: &str) -> tandem::problem::Scenario {
 pub fn run_scenario(s: &tandem::problem::Scenario) -> Vec<tandem::sim::LogRow> {
     let mut c = s.controller().unwrap();
     let mut m = s.monitor().unwrap();
-    let out = tandem::sim::simulate(c.as_mut(), &mut m, &s.q0, &s.simulation, &mut |_| {}).unwrap();
+    let out = tandem::sim::simulate(
+        c.as_mut(),
+        &mut s.reference.clone(),
+        &mut m,
+        &s.q0,
+        &s.simulation,
+        &mut |_| {},
+    )
+    .unwrap();
     assert!(out.error.is_none(), "{}: {:?}", s.name, out.error);
     out.rows
 }
