@@ -135,6 +135,8 @@ fn every_scenario_file_reproduces_the_outcome_its_header_states() {
                 has("0.1018");
                 near("d_min", d_min, 0.1018, 1e-4);
                 assert!(d_min >= 0.1 && after3 <= 1e-3, "{}: max‖e‖ (t > 3 s) {after3}", s.name);
+                // The dampers bind but the line is tracked: never stuck.
+                assert_eq!(sum.stuck_steps, 0, "Q2 reported stuck");
             }
             "qp_q2b_dampers_only" => {
                 has("0.1001");
@@ -161,6 +163,10 @@ fn every_scenario_file_reproduces_the_outcome_its_header_states() {
                 near("d_min", d_min, 0.0298, 2e-4);
                 near("final ‖e‖", sum.tracking_error_final, 0.22, 0.01);
                 assert!(sum.min_joint_limit_margin.unwrap() > 0.0, "joint limits hold");
+                // The base is trapped: the QP says so, from some time on to
+                // the end of the run.
+                let since = sum.stuck_since.expect("S1-qp reports stuck");
+                assert!(since < s.simulation.duration - 1.0, "stuck since {since} s");
             }
             "s2_omni_circle_pinv" | "s2_omni_circle_qp" => {
                 has("10 spheres");

@@ -268,6 +268,80 @@ pub struct DecomposedConfig {
     pub alpha0: Option<f64>,
 }
 
+/// The keys of each kind's table (besides `kind`), as in the structs above.
+const PINV_KEYS: &[&str] = &[
+    "pseudo_inverse",
+    "damping",
+    "eps_sigma",
+    "mu_max",
+    "null_space_norm_max",
+    "criteria",
+];
+const QP_KEYS: &[&str] = &[
+    "task",
+    "slack_weight",
+    "weights",
+    "velocity_max",
+    "velocity_min",
+    "wheel_speed_max",
+    "acceleration_max",
+    "joint_limits",
+    "obstacle_dampers",
+    "solver",
+    "stuck",
+    "criteria",
+    "pseudo_inverse",
+    "damping",
+    "eps_sigma",
+    "mu_max",
+    "null_space_norm_max",
+];
+const DECOMPOSED_KEYS: &[&str] = &[
+    "platform_tracker",
+    "eps1",
+    "eps2",
+    "gain_k",
+    "heading",
+    "preferred_arm",
+    "centring_gain",
+    "alpha0",
+];
+
+/// Before the typed parse: a key of `[controller]` that belongs to another
+/// controller kind is named with the kinds it applies to (serde would only
+/// say "unknown field"). Unknown keys of no kind are left to serde.
+pub(crate) fn check_kind_keys(table: &toml::Value) -> Result<()> {
+    let Some(t) = table.as_table() else { return Ok(()) };
+    let Some(kind) = t.get("kind").and_then(|k| k.as_str()) else {
+        return Ok(());
+    };
+    let own: &[&str] = match kind {
+        "pinv" => PINV_KEYS,
+        "qp" => QP_KEYS,
+        "decomposed" => DECOMPOSED_KEYS,
+        _ => return Ok(()),
+    };
+    for key in t.keys().filter(|k| *k != "kind" && !own.contains(&k.as_str())) {
+        let kinds: Vec<&str> = [("pinv", PINV_KEYS), ("qp", QP_KEYS), ("decomposed", DECOMPOSED_KEYS)]
+            .iter()
+            .filter(|(_, keys)| keys.contains(&key.as_str()))
+            .map(|(k, _)| *k)
+            .collect();
+        if !kinds.is_empty() {
+            let with = kinds
+                .iter()
+                .map(|k| format!("kind = \"{k}\""))
+                .collect::<Vec<_>>()
+                .join(" or ");
+            return Err(Error::param(
+                format!("controller.{key}"),
+                format!("applies only to {with}, not to kind = \"{kind}\""),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// What the builders need besides the configuration: the scenario's parts.
 pub(crate) struct Parts<'a> {
     pub robot: &'a MobileManipulator,

@@ -248,6 +248,11 @@ impl Scenario {
     }
 
     fn parse_inner(text: &str, dir: &Path, display: &Path, default_name: &str, builtin: bool) -> Result<Self> {
+        if let Ok(value) = text.parse::<toml::Table>()
+            && let Some(c) = value.get("controller")
+        {
+            config::check_kind_keys(c)?;
+        }
         let file: ScenarioFile = toml::from_str(text).map_err(|e| Error::Parse {
             path: display.to_path_buf(),
             message: e.to_string(),
