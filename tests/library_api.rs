@@ -86,7 +86,7 @@ fn a_target_that_jumps_gives_a_command_within_the_bounds() {
         .build()
         .unwrap();
     let bounds = qp.settings().velocity.clone();
-    let q = vec![0.0, 0.0, 0.0, 0.7853981633974483, 1.5707963267948966];
+    let q = vec![0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_4, std::f64::consts::FRAC_PI_2];
     let mut kin = Kinematics::new(&robot);
     kin.update(&q).unwrap();
     let p = kin.ee_pose().translation.vector;
@@ -256,7 +256,7 @@ fn an_empty_world_with_dampers_has_the_default_number_of_obstacle_rows() {
 #[test]
 fn with_more_pairs_than_rows_the_rows_hold_the_closest_pairs() {
     let robot = load_robot("pmm2r").unwrap();
-    let q = vec![0.0, 0.0, 0.0, 0.7853981633974483, 1.5707963267948966];
+    let q = vec![0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_4, std::f64::consts::FRAC_PI_2];
     let balls: Vec<Obstacle> = (0..6)
         .map(|i| {
             let a = i as f64;
@@ -553,7 +553,7 @@ fn every_invalid_builder_value_is_an_error_naming_it() {
 #[test]
 fn a_qp_blocked_by_an_obstacle_reports_stuck_and_a_free_one_does_not() {
     let robot = load_robot("pmm2r").unwrap();
-    let q0 = vec![0.0, 0.0, 0.0, 0.7853981633974483, 1.5707963267948966];
+    let q0 = vec![0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_4, std::f64::consts::FRAC_PI_2];
     let mut kin = Kinematics::new(&robot);
     kin.update(&q0).unwrap();
     let p = kin.ee_pose().translation.vector;
