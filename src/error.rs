@@ -294,6 +294,18 @@ pub(crate) fn non_negative(name: &str, v: f64) -> Result<f64> {
     Ok(v)
 }
 
+/// Checks that `values` has length `expected` (components may be ±inf).
+pub(crate) fn check_vector_len(what: &str, values: &[f64], expected: usize) -> Result<()> {
+    if values.len() != expected {
+        return Err(Error::DimensionMismatch {
+            what: what.to_string(),
+            expected,
+            got: values.len(),
+        });
+    }
+    Ok(())
+}
+
 /// Checks that `values` has length `expected` and only finite components.
 pub(crate) fn check_vector(what: &str, values: &[f64], expected: usize) -> Result<()> {
     if values.len() != expected {

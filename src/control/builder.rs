@@ -25,6 +25,7 @@
 //! Every parameter is named in errors as in the scenario files
 //! (`controller.slack_weight`, `task.gain`, …).
 
+use super::contract::{Priorities, QpLimit, QpTask};
 use super::decomposed::{DecomposedController, DecomposedSettings, HeadingLaw};
 use super::pinv::{PinvController, PinvSettings, PseudoInverse};
 use super::qp::{
@@ -139,13 +140,15 @@ impl PinvBuilder<'_> {
 /// acceleration limit, the active-set backend with Clarabel's tolerances at
 /// 1e−10, fallback damping μ = 0.05, the default [`StuckDetection`], no
 /// criteria and an empty world.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct QpBuilder<'r> {
     robot: &'r MobileManipulator,
     task: Task,
     criteria: Vec<Criterion>,
     obstacles: Vec<Obstacle>,
     settings: QpSettings,
+    tasks: Vec<Box<dyn QpTask>>,
+    limits: Vec<Box<dyn QpLimit>>,
 }
 
 impl QpController {
@@ -157,6 +160,8 @@ impl QpController {
             criteria: Vec::new(),
             obstacles: Vec::new(),
             settings: QpSettings::for_robot(robot),
+            tasks: Vec::new(),
+            limits: Vec::new(),
         }
     }
 }
@@ -308,6 +313,42 @@ impl QpBuilder<'_> {
         self
     }
 
+    /// Adds a task to the cost through the contract (see
+    /// [`crate::control::contract`]): e.g. a
+    /// [`crate::control::tasks::PlatformPoseTask`], a
+    /// [`crate::control::tasks::PostureTask`], the decomposition's
+    /// [`crate::control::tasks::PlannerTask`], or one of yours.
+    pub fn add_task(mut self, task: impl QpTask + 'static) -> Self {
+        self.tasks.push(Box::new(task));
+        self
+    }
+
+    /// Adds a boxed task (as [`QpBuilder::add_task`]).
+    pub fn add_boxed_task(mut self, task: Box<dyn QpTask>) -> Self {
+        self.tasks.push(task);
+        self
+    }
+
+    /// Adds a limit: its fixed number of rows `G u ≤ h` join the QP's (and
+    /// its certificate); see [`crate::control::contract`].
+    pub fn add_limit(mut self, limit: impl QpLimit + 'static) -> Self {
+        self.limits.push(Box::new(limit));
+        self
+    }
+
+    /// Adds a boxed limit (as [`QpBuilder::add_limit`]).
+    pub fn add_boxed_limit(mut self, limit: Box<dyn QpLimit>) -> Self {
+        self.limits.push(limit);
+        self
+    }
+
+    /// How the added tasks combine with the EE task (default
+    /// [`Priorities::Weighted`]).
+    pub fn priorities(mut self, priorities: Priorities) -> Self {
+        self.settings.priorities = priorities;
+        self
+    }
+
     /// Replaces every setting at once.
     pub fn settings(mut self, settings: QpSettings) -> Self {
         self.settings = settings;
@@ -329,7 +370,15 @@ impl QpBuilder<'_> {
                 "obstacle_rows needs obstacle_dampers (influence, stopping, gain)",
             ));
         }
-        QpController::new(self.robot, self.task, self.criteria, self.obstacles, self.settings)
+        QpController::with_contract(
+            self.robot,
+            self.task,
+            self.criteria,
+            self.obstacles,
+            self.settings,
+            self.tasks,
+            self.limits,
+        )
     }
 }
 

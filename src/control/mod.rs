@@ -12,13 +12,17 @@
 //! moved and removed between cycles through their handles.
 
 mod builder;
+pub mod contract;
 mod decomposed;
+pub mod limits;
 mod pinv;
 mod qp;
+pub mod tasks;
 mod tracking;
 pub mod transverse;
 
 pub use builder::{DecomposedBuilder, PinvBuilder, QpBuilder};
+pub use contract::{CycleContext, Priorities, QpLimit, QpTask};
 pub use qp::active_set;
 pub use qp::certificate::{Certificate, primal_residual};
 
@@ -178,6 +182,9 @@ pub struct RowKinds {
     pub joint_limits: bool,
     /// Obstacle dampers.
     pub obstacles: bool,
+    /// Rows of the limits added through the contract
+    /// ([`QpBuilder::add_limit`]).
+    pub user: bool,
 }
 
 impl RowKinds {
@@ -195,6 +202,7 @@ impl RowKinds {
             (self.wheel_speed, "wheel_speed"),
             (self.joint_limits, "joint_limits"),
             (self.obstacles, "obstacles"),
+            (self.user, "user"),
         ] {
             if set {
                 v.push(name);
@@ -305,6 +313,9 @@ pub struct Command {
     pub diagnostics: Diagnostics,
     /// Time derivative of the controller's internal state (empty if none).
     pub state_rate: Vec<f64>,
+    /// QP: ‖e‖ of each task added through the contract, in the order they
+    /// were added (empty for the other laws).
+    pub task_errors: Vec<f64>,
     n_eta: usize,
 }
 
@@ -316,6 +327,7 @@ impl Command {
             status: ControlStatus::Exact,
             diagnostics: Diagnostics::default(),
             state_rate: vec![0.0; state_dim],
+            task_errors: Vec::new(),
             n_eta: robot.n_eta(),
         }
     }

@@ -171,6 +171,106 @@ pub struct StuckSpec {
     pub min_error: Option<f64>,
 }
 
+/// Which platform coordinates a platform or planner task constrains.
+#[derive(Debug, Clone, Copy, Deserialize, Default, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum PlatformRowsSpec {
+    /// (x, y, θ).
+    #[default]
+    Pose,
+    /// (x, y).
+    Position,
+    /// θ.
+    Heading,
+}
+
+impl From<PlatformRowsSpec> for crate::control::tasks::PlatformRows {
+    fn from(r: PlatformRowsSpec) -> Self {
+        use crate::control::tasks::PlatformRows;
+        match r {
+            PlatformRowsSpec::Pose => PlatformRows::Pose,
+            PlatformRowsSpec::Position => PlatformRows::Position,
+            PlatformRowsSpec::Heading => PlatformRows::Heading,
+        }
+    }
+}
+
+/// `[[controller.tasks]]`: a task added to the QP's cost through the
+/// contract (gain K in 1/s, weight w relative to ½uᵀQu).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum QpTaskSpec {
+    /// The decomposition's platform reference planned from the EE target.
+    Planner {
+        /// Heading law (default tangent).
+        heading: Option<HeadingSpec>,
+        /// Preferred arm posture q_a⁰ (default: the initial one).
+        preferred_arm: Option<Vec<f64>>,
+        /// Rows (default pose).
+        #[serde(default)]
+        rows: PlatformRowsSpec,
+        /// K, 1/s.
+        gain: f64,
+        /// w.
+        weight: f64,
+    },
+    /// The planner's platform reference tracked by the Samson/Kanayama
+    /// unicycle law, as a platform velocity task.
+    TrackedPlanner {
+        /// Heading law (default tangent).
+        heading: Option<HeadingSpec>,
+        /// Preferred arm posture q_a⁰ (default: the initial one).
+        preferred_arm: Option<Vec<f64>>,
+        /// Tracker gains (k_x, k_y, k_θ) (default 1).
+        gain_k: Option<[f64; 3]>,
+        /// w.
+        weight: f64,
+    },
+    /// A fixed platform pose (x, y, θ) in the world frame.
+    PlatformPose {
+        /// (x, y, θ): m, m, rad.
+        pose: [f64; 3],
+        /// Rows (default pose).
+        #[serde(default)]
+        rows: PlatformRowsSpec,
+        /// K, 1/s.
+        gain: f64,
+        /// w.
+        weight: f64,
+    },
+    /// The arm posture.
+    Posture {
+        /// q_a* (default: the initial arm posture).
+        target: Option<Vec<f64>>,
+        /// K, 1/s.
+        gain: f64,
+        /// w.
+        weight: f64,
+    },
+}
+
+/// `priorities = …` of a QP with tasks.
+#[derive(Debug, Clone, Copy, Deserialize, Default, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum PrioritiesSpec {
+    /// One QP, the tasks weighted in the cost.
+    #[default]
+    Weighted,
+    /// Two levels: the EE task, then the tasks.
+    Strict,
+}
+
+fn heading_law(h: &Option<HeadingSpec>) -> HeadingLaw {
+    match h {
+        None | Some(HeadingSpec::Tangent {}) => HeadingLaw::Tangent,
+        Some(HeadingSpec::Constant { angle }) => HeadingLaw::Constant(*angle),
+        Some(HeadingSpec::Facing { point, min_distance }) => HeadingLaw::Facing {
+            point: *point,
+            min_distance: min_distance.unwrap_or(HeadingLaw::FACING_MIN_DISTANCE),
+        },
+    }
+}
+
 /// `kind = "qp"`. The pseudo-inverse keys set the pseudo-inverse side of
 /// `tandem compare`.
 #[derive(Debug, Clone, Deserialize, Default)]
@@ -199,6 +299,11 @@ pub struct QpConfig {
     pub solver: Option<SolverSpec>,
     /// Stuck detection.
     pub stuck: Option<StuckSpec>,
+    /// Tasks added to the cost (planner, platform pose, posture).
+    #[serde(default)]
+    pub tasks: Vec<QpTaskSpec>,
+    /// How the tasks combine with the EE task (default weighted).
+    pub priorities: Option<PrioritiesSpec>,
     /// Linear-cost criteria c = ∇_η P.
     #[serde(default)]
     pub criteria: Vec<CriterionSpec>,
@@ -289,6 +394,8 @@ const QP_KEYS: &[&str] = &[
     "obstacle_dampers",
     "solver",
     "stuck",
+    "tasks",
+    "priorities",
     "criteria",
     "pseudo_inverse",
     "damping",
@@ -630,6 +737,65 @@ impl QpConfig {
                 stuck.min_error = v;
             }
         }
+        let ao = robot.arm_offset();
+        for t in &self.tasks {
+            let task: Box<dyn crate::control::QpTask> = match t {
+                QpTaskSpec::Planner {
+                    heading,
+                    preferred_arm,
+                    rows,
+                    gain,
+                    weight,
+                } => {
+                    let qa0 = preferred_arm.clone().unwrap_or_else(|| parts.q0[ao..].to_vec());
+                    Box::new(crate::control::tasks::PlannerTask::new(
+                        robot,
+                        heading_law(heading),
+                        &qa0,
+                        (*rows).into(),
+                        *gain,
+                        *weight,
+                    )?)
+                }
+                QpTaskSpec::TrackedPlanner {
+                    heading,
+                    preferred_arm,
+                    gain_k,
+                    weight,
+                } => {
+                    let qa0 = preferred_arm.clone().unwrap_or_else(|| parts.q0[ao..].to_vec());
+                    Box::new(crate::control::tasks::TrackedPlannerTask::new(
+                        robot,
+                        heading_law(heading),
+                        &qa0,
+                        gain_k.unwrap_or([1.0; 3]),
+                        *weight,
+                    )?)
+                }
+                QpTaskSpec::PlatformPose {
+                    pose,
+                    rows,
+                    gain,
+                    weight,
+                } => Box::new(crate::control::tasks::PlatformPoseTask::new(
+                    robot,
+                    (*rows).into(),
+                    nalgebra::Vector3::from(*pose),
+                    *gain,
+                    *weight,
+                )?),
+                QpTaskSpec::Posture { target, gain, weight } => Box::new(crate::control::tasks::PostureTask::new(
+                    robot,
+                    target.clone().unwrap_or_else(|| parts.q0[ao..].to_vec()),
+                    *gain,
+                    *weight,
+                )?),
+            };
+            b = b.add_boxed_task(task);
+        }
+        if self.priorities == Some(PrioritiesSpec::Strict) {
+            b = b.priorities(crate::control::Priorities::Strict);
+        }
         Ok(b.stuck_detection(stuck))
     }
 
@@ -804,14 +970,7 @@ impl DecomposedConfig {
             }
             TrackerKind::Feasible => b.feasible_tracker(gain),
         };
-        let heading = match &self.heading {
-            None | Some(HeadingSpec::Tangent {}) => HeadingLaw::Tangent,
-            Some(HeadingSpec::Constant { angle }) => HeadingLaw::Constant(*angle),
-            Some(HeadingSpec::Facing { point, min_distance }) => HeadingLaw::Facing {
-                point: *point,
-                min_distance: min_distance.unwrap_or(HeadingLaw::FACING_MIN_DISTANCE),
-            },
-        };
+        let heading = heading_law(&self.heading);
         let ao = parts.robot.arm_offset();
         Ok(b.heading(heading)
             .preferred_arm(self.preferred_arm.clone().unwrap_or_else(|| parts.q0[ao..].to_vec()))

@@ -63,7 +63,8 @@ use crate::trajectory::{PositionPath, Reference};
 use config::Parts;
 pub use config::{
     BackendSpec, ControllerConfig, ControllerKind, DecomposedConfig, HeadingSpec, JointLimitsSpec, ObstacleDampersSpec,
-    PinvConfig, PinvKind, QpConfig, SolverSpec, StuckSpec, TaskMode, TrackerKind,
+    PinvConfig, PinvKind, PlatformRowsSpec, PrioritiesSpec, QpConfig, QpTaskSpec, SolverSpec, StuckSpec, TaskMode,
+    TrackerKind,
 };
 pub use spec::{
     CriterionSpec, Gain, InitialSpec, IntegratorSpec, MAX_OBSTACLE_SIZE, MeasureSpec, ObstacleSpec, OrientationSpec,

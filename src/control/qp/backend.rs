@@ -9,6 +9,8 @@ use super::*;
 pub(super) struct Problem {
     /// Condensed soft form (x = u − u₀) rather than the hard form (x = u).
     pub(super) soft: bool,
+    /// H is dense over u (tasks in the cost): P is updated every cycle.
+    pub(super) dense_cost: bool,
     /// Upper-triangular entries of P, column-major: (row, column).
     pub(super) p_entries: Vec<(usize, usize)>,
     pub(super) p_val: Vec<f64>,
@@ -68,8 +70,10 @@ pub(super) fn status_of(s: SolverStatus) -> SolverFailure {
 
 /// Builds one Clarabel problem with its fixed pattern (see the module docs
 /// for the two forms) and solves its placeholder data once.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn build_problem(
     soft: bool,
+    dense_cost: bool,
     settings: &QpSettings,
     rows: &[Row],
     m: usize,
@@ -93,6 +97,7 @@ pub(super) fn build_problem(
                     Row::Box { i, .. } => i == c,
                     Row::Wheel { .. } => c < dm,
                     Row::Obstacle { .. } => c < n_eta,
+                    Row::User { .. } => true,
                 }
             };
             if present {
@@ -110,7 +115,7 @@ pub(super) fn build_problem(
     let mut p_colptr = vec![0usize];
     for c in 0..n_u {
         for r in 0..=c {
-            if r == c || (soft && c < n_eta) {
+            if r == c || dense_cost || (soft && c < n_eta) {
                 p_entries.push((r, c));
             }
         }
@@ -159,6 +164,7 @@ pub(super) fn build_problem(
     solver.solve();
     Ok(Problem {
         soft,
+        dense_cost,
         p_entries,
         p_val,
         dense_index,
@@ -256,16 +262,11 @@ impl QpController {
         for (v, &k) in problem.nzval.iter_mut().zip(&problem.dense_index) {
             *v = self.a_dense[k];
         }
+        // P: the upper triangle of the dense H of the attempt's variant.
+        for (v, &(r, c)) in problem.p_val.iter_mut().zip(&problem.p_entries) {
+            *v = self.hess[r * n_u + c];
+        }
         if problem.soft {
-            let lambda = self.settings.slack_weight;
-            let jt = &self.tr.jt;
-            for (v, &(r, c)) in problem.p_val.iter_mut().zip(&problem.p_entries) {
-                let mut x = if r == c { self.settings.weights[c] } else { 0.0 };
-                if c < n_eta {
-                    x += lambda * (0..m).map(|i| jt[(i, r)] * jt[(i, c)]).sum::<f64>();
-                }
-                *v = x;
-            }
             problem.offset.copy_from_slice(&self.u0);
             for (r, b) in problem.b.iter_mut().enumerate() {
                 let g = &self.g_sel[r * n_u..(r + 1) * n_u];
@@ -274,7 +275,7 @@ impl QpController {
         } else {
             problem.offset.iter_mut().for_each(|v| *v = 0.0);
             problem.q.iter_mut().for_each(|v| *v = 0.0);
-            problem.q[..n_eta].copy_from_slice(&self.tr.grad);
+            problem.q.copy_from_slice(&self.f);
             problem.b[..m].copy_from_slice(&self.tr.b);
             problem.b[m..].copy_from_slice(&self.h_sel);
         }
@@ -286,7 +287,7 @@ impl QpController {
             .chain(&problem.b)
             .all(|v| v.is_finite());
         let ok = finite
-            && (!problem.soft || problem.solver.update_P(&problem.p_val).is_ok())
+            && ((!problem.soft && !problem.dense_cost) || problem.solver.update_P(&problem.p_val).is_ok())
             && problem.solver.update_A(&problem.nzval).is_ok()
             && problem.solver.update_q(&problem.q).is_ok()
             && problem.solver.update_b(&problem.b).is_ok();

@@ -43,8 +43,8 @@ impl QpController {
             let (exact, damper) = match row {
                 Row::Box { .. } => (self.h_box[r], self.box_parts[r][2]),
                 Row::Wheel { .. } => (self.h[r], f64::INFINITY),
-                Row::Obstacle { .. } if norm > 0.0 => (f64::INFINITY, self.h[r]),
-                Row::Obstacle { .. } => (f64::INFINITY, f64::INFINITY),
+                Row::Obstacle { .. } | Row::User { .. } if norm > 0.0 => (f64::INFINITY, self.h[r]),
+                Row::Obstacle { .. } | Row::User { .. } => (f64::INFINITY, f64::INFINITY),
             };
             let (a, b) = (r, n_in + r);
             if exact.is_finite() && norm > 0.0 {
@@ -87,11 +87,11 @@ impl QpController {
                     if h.is_finite() { h } else { 1.0 }
                 }
                 Row::Wheel { .. } => self.h[r],
-                Row::Obstacle { .. } if norm > 0.0 => self.h[r] + sigma * norm,
+                Row::Obstacle { .. } | Row::User { .. } if norm > 0.0 => self.h[r] + sigma * norm,
                 // A zero row (no motion changes this distance, e.g. a normal
                 // the platform cannot move along) cannot be relaxed by σ:
                 // it is left out, and reported unmet if it does not hold.
-                Row::Obstacle { .. } => self.h[r].max(1.0),
+                Row::Obstacle { .. } | Row::User { .. } => self.h[r].max(1.0),
             };
         }
         // The command and the multipliers of the relaxed rows: a box row's

@@ -95,6 +95,7 @@ use nalgebra::{Cholesky, Const, DMatrix, Vector6};
 
 use crate::collision::CollisionWorld;
 use crate::collision::Obstacle;
+use crate::control::contract::{CycleContext, Priorities, QpLimit, QpTask};
 use crate::control::tracking::{Tracking, weighted_padded_gram};
 use crate::control::{Command, ControlStatus, Controller, Fallback, QpFailure, RowKinds, SolverFailure};
 use crate::criteria::Criterion;
@@ -218,6 +219,26 @@ pub struct QpController {
     progress_head: usize,
     progress_len: usize,
     pending: Option<(f64, bool)>,
+    /// Tasks added through the contract, with their e, J (row-major,
+    /// dim × ΔM) and feed-forward of the cycle.
+    tasks: Vec<Box<dyn QpTask>>,
+    task_e: Vec<Vec<f64>>,
+    task_j: Vec<Vec<f64>>,
+    task_v: Vec<Vec<f64>>,
+    /// Limits added through the contract and their (first row, rows).
+    limits: Vec<Box<dyn QpLimit>>,
+    limit_rows: Vec<(usize, usize)>,
+    /// Cholesky factor of H (the soft minimiser when tasks make H dense).
+    chol: Vec<f64>,
+    /// The second level of [`Priorities::Strict`]: its solver, H, f, the
+    /// EE velocity of level 1, and its solution and multipliers.
+    level2: DualActiveSet,
+    hess2: Vec<f64>,
+    f2: Vec<f64>,
+    b2: Vec<f64>,
+    u2: Vec<f64>,
+    nu2: Vec<f64>,
+    lambda2: Vec<f64>,
 }
 
 impl QpController {
@@ -229,7 +250,39 @@ impl QpController {
         obstacles: Vec<Obstacle>,
         settings: QpSettings,
     ) -> Result<Self> {
+        Self::with_contract(robot, task, criteria, obstacles, settings, Vec::new(), Vec::new())
+    }
+
+    /// As [`QpController::new`], with tasks and limits added through the
+    /// contract ([`QpTask`], [`QpLimit`]; see [`crate::control::contract`]).
+    pub fn with_contract(
+        robot: &MobileManipulator,
+        task: Task,
+        criteria: Vec<Criterion>,
+        obstacles: Vec<Obstacle>,
+        settings: QpSettings,
+        tasks: Vec<Box<dyn QpTask>>,
+        limits: Vec<Box<dyn QpLimit>>,
+    ) -> Result<Self> {
         settings.validate(robot)?;
+        for t in &tasks {
+            let name = t.name();
+            if t.dim() == 0 {
+                return Err(Error::param(format!("controller.tasks.{name}"), "has no rows"));
+            }
+            if !(t.weight().is_finite() && t.weight() > 0.0) {
+                return Err(Error::param(
+                    format!("controller.tasks.{name}.weight"),
+                    format!("must be positive and finite, got {}", t.weight()),
+                ));
+            }
+            if !(t.gain().is_finite() && t.gain() >= 0.0) {
+                return Err(Error::param(
+                    format!("controller.tasks.{name}.gain"),
+                    format!("must be ≥ 0 and finite, got {}", t.gain()),
+                ));
+            }
+        }
         let tr = Tracking::new(
             robot,
             task,
@@ -284,17 +337,42 @@ impl QpController {
                 .unwrap_or(if n_pairs > 0 { n_pairs } else { DEFAULT_OBSTACLE_ROWS });
             rows.extend((0..n).map(|slot| Row::Obstacle { slot }));
         }
+        let mut limit_rows = Vec::with_capacity(limits.len());
+        for (l, limit) in limits.iter().enumerate() {
+            limit_rows.push((rows.len(), limit.rows()));
+            rows.extend((0..limit.rows()).map(|_| Row::User { limit: l }));
+        }
         let n_in = rows.len();
         let n_obstacle_rows = rows.iter().filter(|r| matches!(r, Row::Obstacle { .. })).count();
-        let primary = build_problem(settings.soft_task, &settings, &rows, m, n_u, n_eta, dm)?;
+        let dense_cost = !tasks.is_empty();
+        let primary = build_problem(settings.soft_task, dense_cost, &settings, &rows, m, n_u, n_eta, dm)?;
         let soft = if settings.soft_task {
             None
         } else {
-            Some(build_problem(true, &settings, &rows, m, n_u, n_eta, dm)?)
+            Some(build_problem(true, dense_cost, &settings, &rows, m, n_u, n_eta, dm)?)
         };
+        let mut cmd = Command::zeros(robot, 0);
+        cmd.task_errors = vec![0.0; tasks.len()];
+        let task_e = tasks.iter().map(|t| vec![0.0; t.dim()]).collect();
+        let task_j = tasks.iter().map(|t| vec![0.0; t.dim() * n_u]).collect();
+        let task_v = tasks.iter().map(|t| vec![0.0; t.dim()]).collect();
         let n_wheels = robot.platform().wheels().len();
         Ok(QpController {
-            cmd: Command::zeros(robot, 0),
+            cmd,
+            tasks,
+            task_e,
+            task_j,
+            task_v,
+            limits,
+            limit_rows,
+            chol: vec![0.0; n_u * n_u],
+            level2: DualActiveSet::new(n_u, m, n_in),
+            hess2: vec![0.0; n_u * n_u],
+            f2: vec![0.0; n_u],
+            b2: vec![0.0; m],
+            u2: vec![0.0; n_u],
+            nu2: vec![0.0; m],
+            lambda2: vec![0.0; n_in],
             g: vec![0.0; n_in * n_u],
             h: vec![0.0; n_in],
             box_parts: vec![[f64::INFINITY; 3]; n_in],
@@ -471,7 +549,13 @@ impl QpController {
             return ok;
         }
         self.build_dense(soft);
-        let ok = !soft || self.closed_form(1.0 / self.settings.slack_weight);
+        let ok = if !soft {
+            true
+        } else if self.weighted_tasks() {
+            self.dense_minimiser()
+        } else {
+            self.closed_form(1.0 / self.settings.slack_weight)
+        };
         self.prepared = Some((soft, ok));
         ok
     }
@@ -505,6 +589,106 @@ impl QpController {
                 }
             }
         }
+        if self.settings.priorities == Priorities::Weighted {
+            add_task_terms(
+                &mut self.hess,
+                &mut self.f,
+                n_u,
+                &self.tasks,
+                &self.task_e,
+                &self.task_j,
+                &self.task_v,
+            );
+        }
+    }
+
+    /// Whether the added tasks are in the cost of the primary QP.
+    fn weighted_tasks(&self) -> bool {
+        !self.tasks.is_empty() && self.settings.priorities == Priorities::Weighted
+    }
+
+    /// `u₀ = −H⁻¹f` by a dense Cholesky factorisation of H (the soft QP's
+    /// unconstrained minimiser when the added tasks make H dense). False when
+    /// H is not positive definite or u₀ is not finite. No allocation.
+    fn dense_minimiser(&mut self) -> bool {
+        let n = self.u_prev.len();
+        self.chol.copy_from_slice(&self.hess);
+        if !cholesky_in_place(&mut self.chol, n) {
+            return false;
+        }
+        for (u, f) in self.u0.iter_mut().zip(&self.f) {
+            *u = -f;
+        }
+        cholesky_solve(&self.chol, n, &mut self.u0);
+        self.u0.iter().all(|v| v.is_finite())
+    }
+
+    /// Level 2 of [`Priorities::Strict`] after level 1 answered with the
+    /// rows of `sel`: minimise the added tasks' cost (plus 1e−6·½uᵀQu, so
+    /// that H is positive definite) subject to the same rows and to
+    /// `J̄η = J̄η₁`. The command becomes level 2's when its certificate
+    /// holds; otherwise it stays level 1's. Returns whether level 2 was used.
+    fn second_level(&mut self, sel: Selection) -> bool {
+        let n_u = self.u_prev.len();
+        let m = self.tr.task.dim();
+        let n_eta = self.tr.grad.len();
+        self.hess2.iter_mut().for_each(|v| *v = 0.0);
+        for (c, w) in self.settings.weights.iter().enumerate() {
+            self.hess2[c * n_u + c] = 1e-6 * w;
+        }
+        self.f2.iter_mut().for_each(|v| *v = 0.0);
+        add_task_terms(
+            &mut self.hess2,
+            &mut self.f2,
+            n_u,
+            &self.tasks,
+            &self.task_e,
+            &self.task_j,
+            &self.task_v,
+        );
+        self.a_eq.iter_mut().for_each(|v| *v = 0.0);
+        for i in 0..m {
+            let mut b = 0.0;
+            for c in 0..n_eta {
+                self.a_eq[i * n_u + c] = self.tr.jt[(i, c)];
+                b += self.tr.jt[(i, c)] * self.cmd.u[c];
+            }
+            self.b2[i] = b;
+        }
+        let (h, include) = match sel {
+            Selection::All => (&self.h[..], None),
+            Selection::NoAcceleration => (&self.h_free[..], None),
+            Selection::Relaxed => (&self.h_relaxed[..], None),
+            Selection::BoxOnly => (&self.h_box[..], Some(&self.box_rows[..])),
+        };
+        let outcome = self
+            .level2
+            .solve(&self.hess2, &self.f2, &self.a_eq, &self.b2, &self.g, h, include);
+        if outcome != Outcome::Optimal {
+            return false;
+        }
+        self.u2.copy_from_slice(self.level2.x());
+        self.nu2.copy_from_slice(self.level2.nu());
+        self.lambda2.copy_from_slice(self.level2.lambda());
+        let cert = Certificate::evaluate(
+            &self.hess2,
+            &self.f2,
+            &self.a_eq,
+            &self.b2,
+            &self.g,
+            h,
+            include,
+            &self.u2,
+            &self.nu2,
+            &self.lambda2,
+            &mut self.scratch,
+        );
+        if !cert.certified() {
+            return false;
+        }
+        self.cmd.u.copy_from_slice(&self.u2);
+        self.certificate = cert;
+        true
     }
 
     /// The certificate of `self.cmd.u` with the multipliers in `self.nu`
@@ -646,7 +830,30 @@ impl QpController {
 
     fn cycle(&mut self, q: &[f64], target: &Target) -> Result<()> {
         let p = self.tr.evaluate(q, target)?;
-        self.fill_inequalities();
+        let ctx = CycleContext {
+            robot: self.tr.kin.robot(),
+            q: self.tr.kin.q(),
+            kinematics: &self.tr.kin,
+            target: &self.tr.target,
+            world: &self.tr.world,
+        };
+        for (k, task) in self.tasks.iter_mut().enumerate() {
+            let (e, j, v) = (&mut self.task_e[k], &mut self.task_j[k], &mut self.task_v[k]);
+            e.iter_mut()
+                .chain(j.iter_mut())
+                .chain(v.iter_mut())
+                .for_each(|x| *x = 0.0);
+            task.evaluate(&ctx, e, j, v)?;
+            if let Some(i) = e.iter().chain(j.iter()).chain(v.iter()).position(|x| !x.is_finite()) {
+                return Err(Error::NonFinite {
+                    what: format!("task '{}' (e, then J, then v)", task.name()),
+                    index: i,
+                    value: f64::NAN,
+                });
+            }
+            self.cmd.task_errors[k] = e.iter().map(|x| x * x).sum::<f64>().sqrt();
+        }
+        self.fill_inequalities()?;
         self.clarabel_called = false;
         self.clarabel_solves = 0;
         self.prepared = None;
@@ -654,7 +861,12 @@ impl QpController {
         let soft = self.settings.soft_task;
         let mut certified = true;
         let status = match self.attempt(soft, Selection::All) {
-            Attempt::Certified => ControlStatus::Solved,
+            Attempt::Certified => {
+                if self.settings.priorities == Priorities::Strict && !self.tasks.is_empty() {
+                    self.second_level(Selection::All);
+                }
+                ControlStatus::Solved
+            }
             Attempt::Feasible => ControlStatus::Feasible,
             Attempt::Failed(reason) => {
                 let fallback = if !soft && self.attempt(true, Selection::All).answered() {
@@ -718,6 +930,78 @@ impl QpController {
             self.progress_head = (self.progress_head + 1) % w;
             self.progress_len = (self.progress_len + 1).min(w);
         }
+    }
+}
+
+/// Adds `½ w ‖J u − (v + K e)‖²` of every task to H (dense, n_u × n_u) and
+/// f.
+fn add_task_terms(
+    hess: &mut [f64],
+    f: &mut [f64],
+    n_u: usize,
+    tasks: &[Box<dyn QpTask>],
+    e: &[Vec<f64>],
+    j: &[Vec<f64>],
+    v: &[Vec<f64>],
+) {
+    for (k, task) in tasks.iter().enumerate() {
+        let (w, gain) = (task.weight(), task.gain());
+        let jk = &j[k];
+        for i in 0..task.dim() {
+            let row = &jk[i * n_u..(i + 1) * n_u];
+            let r = v[k][i] + gain * e[k][i];
+            for c in 0..n_u {
+                if row[c] == 0.0 {
+                    continue;
+                }
+                f[c] -= w * row[c] * r;
+                for d in 0..n_u {
+                    hess[c * n_u + d] += w * row[c] * row[d];
+                }
+            }
+        }
+    }
+}
+
+/// In-place Cholesky factorisation `A = L Lᵀ` of a dense n × n row-major
+/// matrix (L in the lower triangle). False when A is not positive definite.
+fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for k in 0..j {
+            d -= a[j * n + k] * a[j * n + k];
+        }
+        if !(d > 0.0) {
+            return false;
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = a[i * n + j];
+            for k in 0..j {
+                s -= a[i * n + k] * a[j * n + k];
+            }
+            a[i * n + j] = s / d;
+        }
+    }
+    true
+}
+
+/// Solves `L Lᵀ x = b` in place with the factor of [`cholesky_in_place`].
+fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
+    for i in 0..n {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= l[i * n + k] * b[k];
+        }
+        b[i] = s / l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for k in i + 1..n {
+            s -= l[k * n + i] * b[k];
+        }
+        b[i] = s / l[i * n + i];
     }
 }
 

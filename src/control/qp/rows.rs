@@ -20,10 +20,13 @@ pub(super) enum Row {
     /// Obstacle row `slot`: pair `slot` (one row per pair) or the slot-th
     /// closest pair.
     Obstacle { slot: usize },
+    /// A row of the limit `limit` added through the contract (its rows are
+    /// consecutive).
+    User { limit: usize },
 }
 
 impl QpController {
-    pub(super) fn fill_inequalities(&mut self) {
+    pub(super) fn fill_inequalities(&mut self) -> Result<()> {
         let robot = self.tr.kin.robot();
         let n_u = self.u_prev.len();
         let dm = robot.platform().mobility();
@@ -131,6 +134,8 @@ impl QpController {
                     self.h_free[r] = self.h[r];
                     self.box_rows[r] = true;
                 }
+                // Filled below, one limit at a time.
+                Row::User { .. } => {}
                 Row::Obstacle { slot } => {
                     let o = self.settings.obstacles.expect("obstacle rows exist only with dampers");
                     self.box_rows[r] = false;
@@ -158,6 +163,45 @@ impl QpController {
                 }
             }
         }
+        let ctx = CycleContext {
+            robot: self.tr.kin.robot(),
+            q: self.tr.kin.q(),
+            kinematics: &self.tr.kin,
+            target: &self.tr.target,
+            world: &self.tr.world,
+        };
+        for (limit, &(r0, k)) in self.limits.iter_mut().zip(&self.limit_rows) {
+            let g = &mut self.g[r0 * n_u..(r0 + k) * n_u];
+            let h = &mut self.h[r0..r0 + k];
+            limit.fill(&ctx, g, h)?;
+            for r in r0..r0 + k {
+                // A row with h = +inf does not apply; NaN or −inf is an error
+                // of the limit, not a row the QP could satisfy.
+                if self.h[r] == f64::INFINITY {
+                    self.g[r * n_u..(r + 1) * n_u].iter_mut().for_each(|v| *v = 0.0);
+                    self.h[r] = 1.0;
+                }
+                let gr = &self.g[r * n_u..(r + 1) * n_u];
+                if let Some((i, v)) = gr
+                    .iter()
+                    .chain(std::iter::once(&self.h[r]))
+                    .enumerate()
+                    .find(|(_, v)| !v.is_finite())
+                {
+                    return Err(crate::error::Error::NonFinite {
+                        what: format!("row {} of limit '{}' (G then h)", r - r0, limit.name()),
+                        index: i,
+                        value: *v,
+                    });
+                }
+                let active = gr.iter().any(|v| *v != 0.0);
+                self.h_free[r] = self.h[r];
+                self.h_box[r] = f64::INFINITY;
+                self.box_rows[r] = false;
+                self.damper_tight[r] = active;
+            }
+        }
+        Ok(())
     }
 
     /// `max_r (G_r u − h_r)` for the current command, and the binding count.
@@ -174,7 +218,8 @@ impl QpController {
             if g.iter().any(|v| *v != 0.0) && viol >= -ROW_TOLERANCE {
                 self.binding_rows += 1;
             }
-            let damper = matches!(row, Row::Box { .. } | Row::Obstacle { .. }) && self.damper_tight[r];
+            let damper =
+                matches!(row, Row::Box { .. } | Row::Obstacle { .. } | Row::User { .. }) && self.damper_tight[r];
             if damper && g.iter().any(|v| *v != 0.0) && viol.abs() <= ROW_TOLERANCE {
                 self.binding_dampers += 1;
             }
@@ -205,13 +250,17 @@ impl QpController {
                     k.joint_limits |= !holds(s, damp + tol);
                 }
                 Row::Wheel { .. } => k.wheel_speed |= !holds(v - self.h[r], tol * norm),
-                Row::Obstacle { .. } => {
+                Row::Obstacle { .. } | Row::User { .. } => {
                     let bad = if norm == 0.0 {
-                        self.h[r] < 0.0
+                        !(self.h[r] >= 0.0)
                     } else {
                         !holds(v - self.h[r], tol * norm)
                     };
-                    k.obstacles |= bad;
+                    if matches!(row, Row::User { .. }) {
+                        k.user |= bad;
+                    } else {
+                        k.obstacles |= bad;
+                    }
                 }
             }
         }

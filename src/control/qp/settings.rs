@@ -159,6 +159,8 @@ pub struct QpSettings {
     pub fallback_damping: f64,
     /// When the controller reports that it is stuck.
     pub stuck: StuckDetection,
+    /// How the tasks added through the contract combine with the EE task.
+    pub priorities: crate::control::Priorities,
 }
 
 /// When a QP controller is **stuck**: the task error has not decreased over
@@ -218,6 +220,7 @@ impl QpSettings {
             solver: SolverSettings::default(),
             fallback_damping: 0.05,
             stuck: StuckDetection::default(),
+            priorities: crate::control::Priorities::Weighted,
         }
     }
 
