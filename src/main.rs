@@ -89,10 +89,16 @@ enum Command {
     /// write DIR/pinv/*, DIR/qp/*, DIR/comparison.md (side-by-side table),
     /// DIR/comparison.json and DIR/comparison.svg (overlaid time plots).
     Compare {
-        /// Scenario file (TOML). Its [controller] table gives the QP settings
-        /// (kind = "qp") or the pseudo-inverse settings (kind = "pinv"); the
-        /// other controller uses its defaults on the same task and criteria.
-        problem: String,
+        /// Scenario file(s) (TOML). One file: its [controller] table gives the
+        /// QP settings (kind = "qp") or the pseudo-inverse settings (kind =
+        /// "pinv"); the other controller uses its defaults on the same task
+        /// and criteria, and pinv/ and qp/ are written. Several files: each
+        /// runs with its own controller (pinv, qp, decomposed, a QP with
+        /// tasks, …); they must pose the same problem (robot, initial state,
+        /// task, trajectory, obstacles, simulation) and one folder per
+        /// scenario name is written, with one table and one overlaid figure.
+        #[arg(required = true)]
+        problem: Vec<String>,
         /// Output folder (default: out/<scenario name>-compare, the name made safe).
         #[arg(long)]
         out: Option<std::path::PathBuf>,
@@ -577,8 +583,15 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
     Ok(())
 }
 
-fn compare(problem: &str, out: Option<std::path::PathBuf>, force: bool) -> Result<(), Box<dyn std::error::Error>> {
-    let scenario = tandem::problem::Scenario::from_file(problem)?;
+fn compare(
+    problems: &[String],
+    out: Option<std::path::PathBuf>,
+    force: bool,
+) -> Result<(), Box<dyn std::error::Error>> {
+    if problems.len() > 1 {
+        return compare_many(problems, out, force);
+    }
+    let scenario = tandem::problem::Scenario::from_file(&problems[0])?;
     for w in &scenario.warnings {
         eprintln!("warning: {w}");
     }
@@ -590,6 +603,41 @@ fn compare(problem: &str, out: Option<std::path::PathBuf>, force: bool) -> Resul
     println!(
         "wrote {}/{{pinv/, qp/, comparison.md, comparison.json, comparison.svg}}",
         dir.display()
+    );
+    let failed = report.failed();
+    if !failed.is_empty() {
+        let what: Vec<String> = failed.iter().map(|(side, e)| format!("{side}: {e}")).collect();
+        return Err(format!("the comparison is incomplete; {}", what.join("; ")).into());
+    }
+    Ok(())
+}
+
+fn compare_many(
+    problems: &[String],
+    out: Option<std::path::PathBuf>,
+    force: bool,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let scenarios = problems
+        .iter()
+        .map(tandem::problem::Scenario::from_file)
+        .collect::<tandem::Result<Vec<_>>>()?;
+    for s in &scenarios {
+        for w in &s.warnings {
+            eprintln!("warning: {}: {w}", s.name);
+        }
+    }
+    tandem::report::check_same_problem(&scenarios)?;
+    let labels = tandem::report::run_labels(&scenarios);
+    let dir = out.unwrap_or_else(|| tandem::report::default_out_dir(&scenarios[0].name, "-compare"));
+    let mut files: Vec<&str> = labels.iter().map(String::as_str).collect();
+    files.extend(["comparison.md", "comparison.json", "comparison.svg"]);
+    tandem::report::prepare_out_dir(&dir, &files, force)?;
+    let report = tandem::report::compare_many_to_dir(&scenarios, &dir)?;
+    print!("{}", report.table);
+    println!(
+        "wrote {}/{{{}/, comparison.md, comparison.json, comparison.svg}}",
+        dir.display(),
+        labels.join("/, ")
     );
     let failed = report.failed();
     if !failed.is_empty() {

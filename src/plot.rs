@@ -669,3 +669,52 @@ pub fn write_comparison(scenario: &Scenario, pinv: &[LogRow], qp: &[LogRow], pat
     svg.push_str("</svg>\n");
     write(path, svg)
 }
+
+/// `comparison.svg` of several runs on one problem: the tracking error (log
+/// scale) and, with obstacles, the minimum distance, each run in its own
+/// colour (and alternately dashed), overlaid on one time axis.
+pub fn write_comparison_many(title: &str, runs: &[(&str, &[LogRow])], path: &Path) -> Result<()> {
+    let all = || runs.iter().flat_map(|(_, rows)| rows.iter());
+    let t_end = all().map(|r| r.t).fold(1e-9, f64::max);
+    let has_dist = all().any(|r| r.min_distance.is_some());
+    let n_panels = if has_dist { 2 } else { 1 };
+    let (mut svg, mk) = time_panels(n_panels, 220.0, t_end);
+    let style = |k: usize| (COLORS[k % (COLORS.len() - 1)], k % 2 == 1);
+    let legend: Vec<(&str, &str, bool)> = runs
+        .iter()
+        .enumerate()
+        .map(|(k, (label, _))| {
+            let (c, d) = style(k);
+            (*label, c, d)
+        })
+        .collect();
+    let (lo, hi) = log_range(all().map(|r| r.error_norm));
+    let p = mk(0, (lo, hi), true);
+    p.axes(&mut svg, "t [s]", "‖e‖", &format!("{title} — tracking error"));
+    for (k, (_, rows)) in runs.iter().enumerate() {
+        let (c, d) = style(k);
+        p.polyline(&mut svg, rows.iter().map(|r| (r.t, r.error_norm.max(lo))), c, 1.5, d);
+    }
+    p.legend(&mut svg, &legend);
+    if has_dist {
+        let yr = range(all().filter_map(|r| r.min_distance).chain([0.0]));
+        let p = mk(1, yr, false);
+        p.axes(&mut svg, "t [s]", "d_min [m]", "minimum distance (all pairs)");
+        p.polyline(&mut svg, [(0.0, 0.0), (t_end, 0.0)].into_iter(), COLORS[5], 1.0, true);
+        for (k, (_, rows)) in runs.iter().enumerate() {
+            let (c, d) = style(k);
+            p.polyline(
+                &mut svg,
+                rows.iter().filter_map(|r| r.min_distance.map(|x| (r.t, x))),
+                c,
+                1.5,
+                d,
+            );
+        }
+        let mut entries = legend.clone();
+        entries.push(("contact", COLORS[5], true));
+        p.legend(&mut svg, &entries);
+    }
+    svg.push_str("</svg>\n");
+    write(path, svg)
+}

@@ -519,3 +519,213 @@ pub fn compare_to_dir(scenario: &Scenario, out_dir: &Path) -> Result<Comparison>
         table,
     })
 }
+
+/// Several controllers on one problem: what [`compare_many_to_dir`] produced.
+#[derive(Debug)]
+pub struct ManyComparison {
+    /// One run per scenario file: its label (the scenario's name, made
+    /// unique) and its report.
+    pub runs: Vec<(String, RunReport)>,
+    /// The table (Markdown), one column per run, also in `comparison.md`.
+    pub table: String,
+}
+
+impl ManyComparison {
+    /// The runs that stopped early or failed, with their errors.
+    pub fn failed(&self) -> Vec<(&str, &Error)> {
+        self.runs
+            .iter()
+            .filter_map(|(n, r)| r.outcome.error.as_ref().map(|e| (n.as_str(), e)))
+            .collect()
+    }
+}
+
+/// The scenario files of a comparison must pose the same problem: the same
+/// robot, initial state, task, trajectory, obstacles, time step and
+/// duration; their `[controller]` tables and integrators (how each law is
+/// applied: continuous feedback or a zero-order hold) may differ. The error
+/// names the first part that differs.
+pub fn check_same_problem(scenarios: &[Scenario]) -> Result<()> {
+    let Some(first) = scenarios.first() else {
+        return Err(Error::param("compare", "give at least one scenario file"));
+    };
+    for s in &scenarios[1..] {
+        let parts: [(&str, bool); 6] = [
+            (
+                "robot",
+                s.robot.name() == first.robot.name() && format!("{:?}", s.robot) == format!("{:?}", first.robot),
+            ),
+            ("initial.q", s.q0 == first.q0),
+            ("task", s.task == first.task),
+            ("trajectory", s.reference == first.reference),
+            (
+                "obstacles",
+                format!("{:?}", s.obstacles) == format!("{:?}", first.obstacles),
+            ),
+            (
+                "simulation",
+                s.simulation.dt == first.simulation.dt && s.simulation.duration == first.simulation.duration,
+            ),
+        ];
+        if let Some((what, _)) = parts.iter().find(|(_, same)| !same) {
+            return Err(Error::param(
+                what.to_string(),
+                format!(
+                    "'{}' and '{}' differ in [{what}]: a comparison runs controllers on one problem",
+                    first.name, s.name
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Labels for the runs: the scenario names, with `-2`, `-3`, … where they
+/// repeat, made safe as folder names.
+pub fn run_labels(scenarios: &[Scenario]) -> Vec<String> {
+    let mut labels: Vec<String> = Vec::new();
+    for s in scenarios {
+        let base: String = s
+            .name
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '_' || c == '-' {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect();
+        let mut label = base.clone();
+        let mut k = 2;
+        while labels.contains(&label) || COMPARE_FILES.contains(&label.as_str()) {
+            label = format!("{base}-{k}");
+            k += 1;
+        }
+        labels.push(label);
+    }
+    labels
+}
+
+/// Runs each scenario with its own controller (pinv, qp, decomposed, a QP
+/// with tasks, …) on the problem they share ([`check_same_problem`]) and
+/// writes one folder per run (as [`run_to_dir`]), `comparison.md` (one
+/// column per run), `comparison.json` and `comparison.svg` (the runs
+/// overlaid on one time axis).
+pub fn compare_many_to_dir(scenarios: &[Scenario], out_dir: &Path) -> Result<ManyComparison> {
+    check_same_problem(scenarios)?;
+    let labels = run_labels(scenarios);
+    let mut runs = Vec::with_capacity(scenarios.len());
+    let mut violations = Vec::with_capacity(scenarios.len());
+    // One d_s for every column: the largest stopping distance of the QP
+    // files' obstacle dampers (0 when none has them).
+    let mut stopping: f64 = 0.0;
+    for s in scenarios {
+        if let Some(c) = s.controller.qp()
+            && let Some(o) = &c.obstacle_dampers
+        {
+            stopping = stopping.max(o.stopping);
+        }
+    }
+    for (s, label) in scenarios.iter().zip(&labels) {
+        let mut controller = s.controller()?;
+        let mut v = Violations {
+            stopping,
+            ..Default::default()
+        };
+        let report =
+            run_controller_to_dir_with(s, controller.as_mut(), &out_dir.join(label), false, &mut |r| v.push(r))?;
+        violations.push(v);
+        runs.push((label.clone(), report));
+    }
+    let opt = |v: Option<f64>, digits: usize| v.map_or("–".to_string(), |x| format!("{x:.digits$}"));
+    let mut table = String::from("| |");
+    for label in &labels {
+        table.push_str(&format!(" {label} |"));
+    }
+    table.push_str(&format!("\n|---|{}\n", "---|".repeat(labels.len())));
+    type Cell<'a> = Box<dyn Fn(usize, &RunReport) -> String + 'a>;
+    let rows: Vec<(&str, Cell)> = vec![
+        (
+            "controller",
+            Box::new(|i, _| scenarios[i].controller.kind().name().to_string()),
+        ),
+        (
+            "integrator",
+            Box::new(|i, _| format!("{:?}", scenarios[i].simulation.integrator).to_lowercase()),
+        ),
+        ("run", Box::new(|_, r| outcome_cell(r))),
+        (
+            "final ‖e‖",
+            Box::new(|_, r| format!("{:.3e}", r.summary.tracking_error_final)),
+        ),
+        (
+            "max ‖e‖ after the transient",
+            Box::new(|_, r| opt(r.summary.tracking_error_max_after_transient, 6)),
+        ),
+        (
+            "min distance [m]",
+            Box::new(|_, r| opt(r.summary.min_obstacle_distance, 4)),
+        ),
+        (
+            "steps closer than d_s",
+            Box::new(|i, _| format!("{} (d_s = {} m)", violations[i].distance, violations[i].stopping)),
+        ),
+        (
+            "description",
+            Box::new(|i, _| scenarios[i].description.replace('|', "/")),
+        ),
+        (
+            "min joint-limit margin",
+            Box::new(|_, r| opt(r.summary.min_joint_limit_margin, 4)),
+        ),
+        (
+            "steps outside joint limits",
+            Box::new(|i, _| violations[i].joints.to_string()),
+        ),
+        (
+            "max sideways slip [m/s]",
+            Box::new(|_, r| format!("{:.1e}", r.summary.nonholonomic_residual_max)),
+        ),
+        ("stuck since [s]", Box::new(|_, r| opt(r.summary.stuck_since, 2))),
+        (
+            "mean w",
+            Box::new(|_, r| format!("{:.4}", r.summary.manipulability_mean)),
+        ),
+        (
+            "cycle time median [µs]",
+            Box::new(|_, r| format!("{:.1}", r.summary.cycle_time_us.median)),
+        ),
+        (
+            "cycle time p99 [µs]",
+            Box::new(|_, r| format!("{:.1}", r.summary.cycle_time_us.p99)),
+        ),
+        ("statuses", Box::new(|_, r| format!("{:?}", r.summary.status_counts))),
+    ];
+    for (name, cell) in &rows {
+        table.push_str(&format!("| {name} |"));
+        for (i, (_, r)) in runs.iter().enumerate() {
+            table.push_str(&format!(" {} |", cell(i, r)));
+        }
+        table.push('\n');
+    }
+    let md = out_dir.join("comparison.md");
+    std::fs::write(&md, &table).map_err(write_err(&md))?;
+    let json = serde_json::json!({
+        "scenarios": scenarios.iter().map(|s| s.name.clone()).collect::<Vec<_>>(),
+        "runs": runs.iter().zip(&violations).map(|((label, r), v)| serde_json::json!({
+            "label": label,
+            "summary": r.summary,
+            "violations": { "distance_steps": v.distance, "joint_steps": v.joints, "stopping_distance": v.stopping },
+        })).collect::<Vec<_>>(),
+    });
+    let jp = out_dir.join("comparison.json");
+    let text = serde_json::to_string_pretty(&json).map_err(|e| Error::param("comparison", e.to_string()))?;
+    std::fs::write(&jp, text + "\n").map_err(write_err(&jp))?;
+    let overlay: Vec<(&str, &[LogRow])> = runs
+        .iter()
+        .map(|(l, r)| (l.as_str(), r.figure_rows.as_slice()))
+        .collect();
+    crate::plot::write_comparison_many(&scenarios[0].description, &overlay, &out_dir.join("comparison.svg"))?;
+    Ok(ManyComparison { runs, table })
+}

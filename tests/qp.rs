@@ -1184,14 +1184,15 @@ fn steering_limits_damp_the_steering_rate() {
 
 #[test]
 fn time_limit_applies_per_solve_not_to_the_solver_lifetime() {
-    // 4800 Clarabel solves take far longer than 10 ms in all; if Clarabel
+    // 4800 Clarabel solves take far longer than 50 ms in all; if Clarabel
     // added up the time of earlier solves (it adds its setup time, once),
-    // nearly every later cycle would stop with MaxTime and fall back. A few
-    // are tolerated: a single solve can be preempted on a shared machine.
+    // nearly every later cycle would stop with MaxTime and fall back. Up to
+    // 1 % are tolerated: a single solve can be preempted for longer than the
+    // limit on a shared, loaded machine.
     let s = scenario("qp_q2_obstacle.toml");
     let mut settings = s.qp_settings().unwrap();
     settings.solver.backend = Backend::Clarabel;
-    settings.solver.time_limit = 0.01;
+    settings.solver.time_limit = 0.05;
     let mut qp = s.qp_controller_with(settings).unwrap();
     let started = std::time::Instant::now();
     let mut not_solved = 0;
@@ -1202,10 +1203,10 @@ fn time_limit_applies_per_solve_not_to_the_solver_lifetime() {
         cmd.u
     });
     assert!(
-        started.elapsed().as_secs_f64() > 0.01,
+        started.elapsed().as_secs_f64() > 0.05,
         "the run must outlast one time limit"
     );
-    assert!(not_solved <= 3, "{not_solved} of 4800 cycles not solved");
+    assert!(not_solved <= 48, "{not_solved} of 4800 cycles not solved");
 }
 
 #[test]

@@ -252,7 +252,7 @@ impl QpController {
                 Row::Wheel { .. } => k.wheel_speed |= !holds(v - self.h[r], tol * norm),
                 Row::Obstacle { .. } | Row::User { .. } => {
                     let bad = if norm == 0.0 {
-                        !(self.h[r] >= 0.0)
+                        self.h[r] < 0.0 || self.h[r].is_nan()
                     } else {
                         !holds(v - self.h[r], tol * norm)
                     };
