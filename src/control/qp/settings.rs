@@ -167,11 +167,11 @@ pub struct QpSettings {
 /// a window of committed steps while constraints bind, so the command is
 /// feasible (and may be certified) but the EE is not getting closer to its
 /// target — e.g. a base trapped between two obstacles. Reported as
-/// [`super::Diagnostics::stuck`] on each command.
+/// [`crate::control::Diagnostics::stuck`] on each command.
 ///
 /// Stuck at a cycle iff, over the last `window` committed steps and the
 /// current cycle: at least one inequality row binds at every one of them
-/// (within [`ROW_TOLERANCE`]) or the step fell back, the current task error
+/// (within [`super::ROW_TOLERANCE`]) or the step fell back, the current task error
 /// ‖e‖ exceeds `min_error`, and it is larger than `(1 − min_decrease)` times
 /// the error at the start of the window.
 #[derive(Debug, Clone, Copy, PartialEq)]
