@@ -171,7 +171,7 @@ pub struct QpSettings {
 ///
 /// Stuck at a cycle iff, over the last `window` committed steps and the
 /// current cycle: at least one inequality row binds at every one of them
-/// (within [`super::ROW_TOLERANCE`]) or the step fell back, the current task error
+/// (within 1e−6, the row tolerance) or the step fell back, the current task error
 /// ‖e‖ exceeds `min_error`, and it is larger than `(1 − min_decrease)` times
 /// the error at the start of the window.
 #[derive(Debug, Clone, Copy, PartialEq)]
