@@ -26,6 +26,7 @@
 //!
 //! With the default `cli` feature the crate also holds the command-line
 //! tool's parts: `report` (run and compare outputs), `plot` (SVG figures),
+//! `replay` (the 3D replay page, `replay.html`),
 //! `benchmark` (the cycle benchmark set-up) and `stress` (random closed-loop
 //! campaigns). `cargo build --no-default-features --lib` builds the core
 //! alone, without clap, rayon or libc.
@@ -46,6 +47,8 @@ pub mod model;
 #[cfg(feature = "cli")]
 pub mod plot;
 pub mod problem;
+#[cfg(feature = "cli")]
+pub mod replay;
 #[cfg(feature = "cli")]
 pub mod report;
 pub mod robot_file;

@@ -45,8 +45,10 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Run a scenario file: closed-loop simulation, then write
-    /// DIR/trajectory.csv (one row per step), DIR/summary.json and the
-    /// figures DIR/topview.svg and DIR/timeplots.svg.
+    /// DIR/trajectory.csv (one row per step), DIR/summary.json, the
+    /// figures DIR/topview.svg and DIR/timeplots.svg, and DIR/replay.html
+    /// (a 3D replay with linked plots, one self-contained file to open in a
+    /// browser; replay.html#t=SECONDS opens it at that time).
     Run {
         /// Scenario file (TOML), or the name of a built-in scenario (blackboard).
         problem: String,
@@ -58,8 +60,8 @@ enum Command {
         #[arg(long)]
         quiet: bool,
         /// Use an output folder that is not empty: its trajectory.csv,
-        /// summary.json, topview.svg and timeplots.svg are removed first
-        /// (without --force such a folder is refused).
+        /// summary.json, topview.svg, timeplots.svg and replay.html are
+        /// removed first (without --force such a folder is refused).
         #[arg(long)]
         force: bool,
     },
@@ -87,7 +89,8 @@ enum Command {
     Robots,
     /// Run the pseudo-inverse and the QP controllers on the same scenario and
     /// write DIR/pinv/*, DIR/qp/*, DIR/comparison.md (side-by-side table),
-    /// DIR/comparison.json and DIR/comparison.svg (overlaid time plots).
+    /// DIR/comparison.json, DIR/comparison.svg (overlaid time plots) and
+    /// DIR/replay.html (both runs in 3D on one time axis).
     Compare {
         /// Scenario file (TOML). Its [controller] table gives the QP settings
         /// (kind = "qp") or the pseudo-inverse settings (kind = "pinv"); the
@@ -96,8 +99,9 @@ enum Command {
         /// Output folder (default: out/<scenario name>-compare, the name made safe).
         #[arg(long)]
         out: Option<std::path::PathBuf>,
-        /// Use an output folder that is not empty: its pinv/, qp/ and
-        /// comparison.* are removed first (without --force it is refused).
+        /// Use an output folder that is not empty: its pinv/, qp/,
+        /// comparison.* and replay.html are removed first (without --force
+        /// it is refused).
         #[arg(long)]
         force: bool,
     },
@@ -443,7 +447,7 @@ fn run(
         s.cycle_time_us.median, s.cycle_time_us.p99
     );
     println!(
-        "  wrote {}/{{trajectory.csv, summary.json, topview.svg, timeplots.svg}}",
+        "  wrote {}/{{trajectory.csv, summary.json, topview.svg, timeplots.svg, replay.html}}",
         dir.display()
     );
     if let Some(e) = &report.outcome.error {
@@ -588,7 +592,7 @@ fn compare(problem: &str, out: Option<std::path::PathBuf>, force: bool) -> Resul
     let report = tandem::report::compare_to_dir(&scenario, &dir)?;
     print!("{}", report.table);
     println!(
-        "wrote {}/{{pinv/, qp/, comparison.md, comparison.json, comparison.svg}}",
+        "wrote {}/{{pinv/, qp/, comparison.md, comparison.json, comparison.svg, replay.html}}",
         dir.display()
     );
     let failed = report.failed();

@@ -1,5 +1,5 @@
-//! Running a scenario to files: `trajectory.csv`, `summary.json` and the
-//! figures (used by `tandem run`).
+//! Running a scenario to files: `trajectory.csv`, `summary.json`, the
+//! figures and the 3D replay `replay.html` (used by `tandem run`).
 //!
 //! The CSV has one row per step and a header naming every column:
 //! `t`, `q_<name>` (configuration), `u_<name>` (command η then ζ),
@@ -33,10 +33,23 @@ fn write_err(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
 }
 
 /// The files that [`run_to_dir`] writes into its folder.
-pub const RUN_FILES: &[&str] = &["trajectory.csv", "summary.json", "topview.svg", "timeplots.svg"];
+pub const RUN_FILES: &[&str] = &[
+    "trajectory.csv",
+    "summary.json",
+    "topview.svg",
+    "timeplots.svg",
+    "replay.html",
+];
 
 /// The files and folders that [`compare_to_dir`] writes into its folder.
-pub const COMPARE_FILES: &[&str] = &["pinv", "qp", "comparison.md", "comparison.json", "comparison.svg"];
+pub const COMPARE_FILES: &[&str] = &[
+    "pinv",
+    "qp",
+    "comparison.md",
+    "comparison.json",
+    "comparison.svg",
+    "replay.html",
+];
 
 /// A scenario name made safe as one folder name: letters, digits, `-`, `_`
 /// and `.` are kept, every other character (path separators included)
@@ -253,7 +266,8 @@ pub struct RunReport {
 }
 
 /// Runs a scenario and writes `trajectory.csv`, `summary.json`,
-/// `topview.svg` and `timeplots.svg` into `out_dir` (created if needed).
+/// `topview.svg`, `timeplots.svg` and `replay.html` ([`crate::replay`])
+/// into `out_dir` (created if needed).
 /// `progress` draws a progress bar on stderr when stderr is a terminal.
 ///
 /// Rows are streamed to the CSV and summarised online; the figures are
@@ -342,6 +356,10 @@ pub fn run_controller_to_dir_with(
     std::fs::write(&json_path, text + "\n").map_err(write_err(&json_path))?;
     let figure_rows = figures.finish();
     crate::plot::write_figures(scenario, &figure_rows, out_dir)?;
+    if !figure_rows.is_empty() {
+        let run = crate::replay::ReplayRun::new(scenario, controller.name(), &figure_rows, &summary)?;
+        crate::replay::write_replay(scenario, &[run], &out_dir.join("replay.html"))?;
+    }
     Ok(RunReport {
         summary,
         outcome,
@@ -412,7 +430,8 @@ pub fn check_comparable(scenario: &Scenario) -> Result<()> {
 
 /// Runs the scenario with the pseudo-inverse and with the QP controller and
 /// writes `pinv/`, `qp/` (each as [`run_to_dir`]), `comparison.md`,
-/// `comparison.json` and `comparison.svg`. A side that stopped early or
+/// `comparison.json`, `comparison.svg` and `replay.html` (both runs on one
+/// time axis). A side that stopped early or
 /// failed is said so in the table (`run` row) and in `comparison.json`
 /// (its summary's `error`); [`Comparison::failed`] tells the caller.
 pub fn compare_to_dir(scenario: &Scenario, out_dir: &Path) -> Result<Comparison> {
@@ -513,6 +532,13 @@ pub fn compare_to_dir(scenario: &Scenario, out_dir: &Path) -> Result<Comparison>
         &rq.figure_rows,
         &out_dir.join("comparison.svg"),
     )?;
+    if !rp.figure_rows.is_empty() && !rq.figure_rows.is_empty() {
+        let runs = [
+            crate::replay::ReplayRun::new(scenario, "pinv", &rp.figure_rows, &rp.summary)?,
+            crate::replay::ReplayRun::new(scenario, "qp", &rq.figure_rows, &rq.summary)?,
+        ];
+        crate::replay::write_replay(scenario, &runs, &out_dir.join("replay.html"))?;
+    }
     Ok(Comparison {
         pinv: rp,
         qp: rq,

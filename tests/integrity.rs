@@ -463,7 +463,12 @@ fn a_failed_run_is_a_failure() {
     let json = summary_json(&cwd.join("out/d2_facing"));
     assert!(json["error"].as_str().unwrap().contains("persistent safe stop"));
     assert!(json["error_time"].as_f64().unwrap() < 41.0);
-    assert_eq!(files_under(&cwd.join("out")).len(), 4, "{:?}", files_under(&cwd));
+    assert_eq!(
+        files_under(&cwd.join("out")).len(),
+        tandem::report::RUN_FILES.len(),
+        "{:?}",
+        files_under(&cwd)
+    );
     assert_eq!(
         std::fs::read_dir(&cwd).unwrap().count(),
         1,
