@@ -333,7 +333,7 @@ xyz = [-1.0, -1.0, 0.3]
 [[obstacles]]
 name = "wall"
 shape = "half_space"
-normal = [-1.0, 0.0, 0.0]
+normal = [1.0, 0.0, 0.0]
 xyz = [-2.0, 0.0, 0.0]
 "#,
         robot.display()

@@ -626,8 +626,9 @@
   }
 
   // Line buffers: one quad (6 vertices of 9 floats) per segment.
-  function lineBuffer(segments) {
-    // segments: array of [a, b, distA, distB].
+  // segments: array of [a, b, distA, distB]; `into`: a buffer of as many
+  // segments to overwrite (for lines that move every frame).
+  function lineBuffer(segments, into) {
     const data = new Float32Array(segments.length * 6 * 9);
     const corners = [[0, -1], [0, 1], [1, -1], [1, -1], [0, 1], [1, 1]];
     let o = 0;
@@ -639,9 +640,14 @@
         data[o++] = cx ? db : da;
       }
     }
+    if (into) {
+      gl.bindBuffer(gl.ARRAY_BUFFER, into.vb);
+      gl.bufferSubData(gl.ARRAY_BUFFER, 0, data);
+      return into;
+    }
     const vb = gl.createBuffer();
     gl.bindBuffer(gl.ARRAY_BUFFER, vb);
-    gl.bufferData(gl.ARRAY_BUFFER, data, gl.STATIC_DRAW);
+    gl.bufferData(gl.ARRAY_BUFFER, data, gl.DYNAMIC_DRAW);
     return { vb, segments: segments.length };
   }
 
@@ -665,6 +671,7 @@
   const OBSTACLE_EDGES = [];
   const PATHS = [];
   let GRID = null;
+  let TRIAD = null;
 
   function initGL() {
     MESH = program(MESH_VS, MESH_FS);
@@ -734,39 +741,71 @@
       c.target[2] + c.dist * Math.sin(c.el)];
   }
 
-  // The initial view: the whole scene, from the azimuth (of twelve) from
-  // which the fewest robot positions hide behind an obstacle.
+  // The initial view: the robot's motion and what is near it, from the
+  // direction (twelve azimuths, two elevations) from which the fewest
+  // sampled robot points (EE, mid-arm, platform) hide behind an obstacle
+  // or, for the EE, behind the platform of the same moment.
   function homeView(box, aspect) {
     const centre = [0.5 * (box.lo[0] + box.hi[0]), 0.5 * (box.lo[1] + box.hi[1]), 0.5 * (box.lo[2] + box.hi[2])];
     const radius = 0.5 * V.norm(V.sub(box.hi, box.lo));
     const half = Math.min(FOV / 2, Math.atan(Math.tan(FOV / 2) * aspect));
     const dist = (radius / Math.sin(half)) * 0.92;
-    const el = 0.45;
+    const P = ROBOT.platform;
     const samples = [];
     for (const run of RUNS) {
       const step = Math.max(1, Math.floor(run.n / 40));
       for (let i = 0; i < run.n; i += step) {
         const g = frameAt(run, i);
-        samples.push(g.ee);
-        if (g.platform) samples.push([g.platform[0], g.platform[1], 0.2]);
+        let own = null;
+        if (g.platform && P) {
+          const r = P.shape === 'box' ? Math.hypot(P.half_extents[0], P.half_extents[1]) : P.radius;
+          const top = P.center[2] + (P.shape === 'box' ? P.half_extents[2] : P.half_height);
+          own = { lo: [g.platform[0] - r, g.platform[1] - r, 0], hi: [g.platform[0] + r, g.platform[1] + r, top] };
+          samples.push({ p: [g.platform[0], g.platform[1], 0.5 * top], own: null });
+        }
+        samples.push({ p: g.ee, own, ee: true });
         const mid = g.bodies[Math.floor(g.bodies.length / 2)];
-        if (mid) samples.push(mid.a);
+        if (mid) samples.push({ p: mid.a, own: null });
       }
     }
     const boxes = DATA.obstacles.map(obstacleAabb).filter((b) => b !== null);
+    // An EE path that spans an area of the ground plane (a circle, not a
+    // line) is seen better from higher up.
+    const el = horizontalSpread(samples.filter((q) => q.ee).map((q) => q.p)) ? 0.8 : 0.45;
     let best = null;
-    for (let k = 0; k < 12; k++) {
-      const az = -Math.PI + (k * Math.PI) / 6 + Math.PI / 12;
-      const eye = eyeOf({ target: centre, az, el, dist });
-      let hidden = 0;
-      for (const s of samples) for (const b of boxes) if (segmentHitsBox(s, eye, b)) { hidden++; break; }
-      // Prefer, among equals, views from the robot's back-left (−x, −y side).
-      const score = hidden + 0.01 * Math.abs(az + 2.2);
-      if (!best || score < best.score) best = { score, az };
+    {
+      for (let k = 0; k < 12; k++) {
+        const az = -Math.PI + (k * Math.PI) / 6 + Math.PI / 12;
+        const eye = eyeOf({ target: centre, az, el, dist });
+        let hidden = 0;
+        for (const s of samples) {
+          if ((s.own && segmentHitsBox(s.p, eye, s.own)) || boxes.some((b) => segmentHitsBox(s.p, eye, b))) hidden++;
+        }
+        // Among equals: the view from the robot's back-left (−x, −y).
+        const score = hidden / Math.max(1, samples.length) + 0.005 * Math.abs(az + 2.2);
+        if (!best || score < best.score) best = { score, az, el };
+      }
     }
-    const view = { target: centre, az: best.az, el, dist };
+    const view = { target: centre, az: best.az, el: best.el, dist };
     fitDistance(view, box.points, aspect);
     return view;
+  }
+
+  // Whether points spread over an area of the x–y plane: the smaller
+  // principal spread is over 5 cm and over a quarter of the larger one.
+  function horizontalSpread(points) {
+    const n = points.length;
+    if (n < 3) return false;
+    let mx = 0, my = 0;
+    for (const p of points) { mx += p[0] / n; my += p[1] / n; }
+    let a = 0, b = 0, c = 0;
+    for (const p of points) {
+      const dx = p[0] - mx, dy = p[1] - my;
+      a += dx * dx / n; b += dx * dy / n; c += dy * dy / n;
+    }
+    const m = 0.5 * (a + c), d = Math.sqrt(Math.max(0, 0.25 * (a - c) * (a - c) + b * b));
+    const small = Math.sqrt(Math.max(0, m - d)), large = Math.sqrt(m + d);
+    return small > 0.05 && small > 0.25 * large;
   }
 
   // The distance at which the points fill the view (bisection on their
@@ -880,7 +919,7 @@
     }
     const arm = hexRgb(ROBOT_ARM);
     for (const b of g.bodies) {
-      const r = Math.max(b.r, 0.008);
+      const r = Math.max(b.r, 0.012);
       const d = V.sub(b.b, b.a);
       const len = V.norm(d);
       parts.push([SPHERE, model(IDENTITY, b.a, [r, r, r]), arm]);
@@ -928,8 +967,8 @@
   }
 
   // Outline of an obstacle at its pose of t = 0 (world segments): the
-  // edges of boxes and hulls, the rims of cylinders and capsules, the
-  // equator of balls.
+  // edges of boxes and hulls, the rims of cylinders and capsules (balls
+  // have none).
   function obstacleEdges(ob) {
     const R = ob.rotation, p = ob.position;
     const w = (v) => V.add(p, apply3(R, v));
@@ -958,7 +997,6 @@
       }
       case 'cylinder': circle(ob.radius, -ob.half_height); circle(ob.radius, ob.half_height); break;
       case 'capsule': circle(ob.radius, -ob.half_height); circle(ob.radius, ob.half_height); break;
-      case 'ball': circle(ob.radius, 0); break;
       case 'convex': {
         // Edges between faces that are not coplanar.
         const normal = (t) => V.unit(V.cross(V.sub(ob.points[t[1]], ob.points[t[0]]), V.sub(ob.points[t[2]], ob.points[t[0]])));
@@ -1129,9 +1167,8 @@
       const g = frames[k];
       const axes = [0, 1, 2].map((c) => [g.eeR[c], g.eeR[3 + c], g.eeR[6 + c]]);
       const len = 0.1;
-      const tri = lineBuffer(axes.map((a) => [g.ee, V.add(g.ee, V.scale(a, len)), 0, 0]));
-      [C.red, C.green, C.blue].forEach((c, j) => drawLine(tri, hexRgb(c), 3, null, j, 1));
-      gl.deleteBuffer(tri.vb);
+      TRIAD = lineBuffer(axes.map((a) => [g.ee, V.add(g.ee, V.scale(a, len)), 0, 0]), TRIAD);
+      [C.red, C.green, C.blue].forEach((c, j) => drawLine(TRIAD, hexRgb(c), 3, null, j, 1));
     }
     disableAttribs();
     // Transparent obstacles, far to near, front faces only.
@@ -1171,11 +1208,19 @@
       ctx2d.beginPath();
       ctx2d.rect(ox, 0, w, h);
       ctx2d.clip();
-      const text = (s, p, color, font, align) => {
+      const placed = [];
+      // `avoid`: leave the label out where it would overlap one placed before.
+      const text = (s, p, color, font, align, avoid) => {
         const q = project(p);
         if (!q) return;
         ctx2d.font = font || '11px "DejaVu Sans", Arial, sans-serif';
         ctx2d.textAlign = align || 'center';
+        if (avoid) {
+          const w = ctx2d.measureText(s).width + 4;
+          const r = [q[0] - w / 2, q[1] - 11, q[0] + w / 2, q[1] + 2];
+          if (placed.some((o) => r[0] < o[2] && o[0] < r[2] && r[1] < o[3] && o[1] < r[3])) return;
+          placed.push(r);
+        }
         ctx2d.lineWidth = 3;
         ctx2d.strokeStyle = 'rgba(251,251,252,0.9)';
         ctx2d.strokeText(s, q[0], q[1]);
@@ -1198,19 +1243,36 @@
       const mid = (a, b) => 0.5 * (a + b);
       text('x [m]', [mid(GRID.x0, GRID.x1), yEdge + (yEdge === GRID.y0 ? -1.1 : 1.1) * GRID.step, 0], '#555', 'bold 11px sans-serif');
       text('y [m]', [xEdge + (xEdge === GRID.x0 ? -1.1 : 1.1) * GRID.step, mid(GRID.y0, GRID.y1), 0], '#555', 'bold 11px sans-serif');
-      const a = GRID.axis * 1.12;
-      text('x', [a, 0, 0], C.red, 'bold 12px sans-serif');
-      text('y', [0, a, 0], C.green, 'bold 12px sans-serif');
-      text('z', [0, 0, a], C.blue, 'bold 12px sans-serif');
-      // Obstacle names above them.
+      // Labels hidden behind a platform or an (other) obstacle are left out:
+      // the overlay has no depth buffer, so boxes stand in for the bodies.
       const g = frames[vp.runs[0]];
+      const occluders = DATA.obstacles.map((ob, k) => {
+        const b = obstacleAabb(ob);
+        if (!b) return null;
+        const d = V.sub(g.obstacles[k], ob.position);
+        return { lo: V.add(b.lo, d), hi: V.add(b.hi, d), k };
+      }).filter((b) => b !== null);
+      for (const k of vp.runs) {
+        const f = frames[k], P = ROBOT.platform;
+        if (!f.platform || !P) continue;
+        const r = P.shape === 'box' ? Math.hypot(P.half_extents[0], P.half_extents[1]) : P.radius;
+        const top = P.center[2] + (P.shape === 'box' ? P.half_extents[2] : P.half_height);
+        occluders.push({ lo: [f.platform[0] - r, f.platform[1] - r, 0], hi: [f.platform[0] + r, f.platform[1] + r, top], k: -1 });
+      }
+      const visible = (p, own) => !occluders.some((b) => b.k !== own && segmentHitsBox(p, eye, b));
+      const a = GRID.axis * 1.12;
+      for (const [name, p, c] of [['x', [a, 0, 0], C.red], ['y', [0, a, 0], C.green], ['z', [0, 0, a], C.blue]]) {
+        if (visible(p, null)) text(name, p, c, 'bold 12px sans-serif');
+      }
+      // Obstacle names above them.
       DATA.obstacles.forEach((ob, k) => {
         const r = obstacleRadius(ob);
         if (!isFinite(r)) return;
         const p = g.obstacles[k];
         const top = ob.shape === 'cuboid' ? ob.half_extents[2] : ob.shape === 'cylinder' ? ob.half_height
           : ob.shape === 'capsule' ? ob.half_height + ob.radius : ob.shape === 'ball' ? ob.radius : r;
-        text(ob.name, [p[0], p[1], p[2] + top + 0.06], '#555');
+        const at = [p[0], p[1], p[2] + top + 0.06];
+        if (visible(at, k)) text(ob.name, at, '#555', null, null, true);
       });
       if (layout === 'side') {
         const run = RUNS[vp.runs[0]];
@@ -1246,7 +1308,8 @@
       for (const run of RUNS) item(run.color, run.name + ': platform, EE path', false, 'block');
       item(C.gray, 'EE reference', true);
     } else {
-      item(C.orange, 'platform (collision box) and its path', false, 'block');
+      const shape = ROBOT.platform ? ROBOT.platform.shape : null;
+      if (ROBOT.mobile) item(C.orange, 'platform' + (shape ? ' (collision ' + shape + ')' : '') + ' and its path', false, 'block');
       item(ROBOT_ARM, 'arm (collision capsules)', false, 'block');
       item(C.blue, 'EE path (bold: so far)');
       item(C.red, 'EE reference', true);
@@ -1685,7 +1748,9 @@
       const s = el('span', 'item');
       const i = el('i');
       i.style.background = COMPARE ? hexWithAlpha(stuck[0].color, 0.2) : 'rgba(0,0,0,0.12)';
-      s.append(i, 'stuck: shaded (' + stuck.map((r) => (COMPARE ? r.name + ' ' : '') + 'from ' + fmt(r.summary.stuck_since, 4) + ' s').join(', ') + ')');
+      const what = (r) => (COMPARE ? r.name + ': ' : '') + r.summary.stuck_steps + ' steps' +
+        (r.summary.stuck_since !== null ? ', from t = ' + fmt(r.summary.stuck_since, 4) + ' s to the end' : '');
+      s.append(i, 'stuck: shaded (' + stuck.map(what).join('; ') + ')');
       box.append(s);
     }
   }
@@ -1761,6 +1826,13 @@
     $('time').textContent = 't = ' + state.t.toFixed(2) + ' s / ' + T_END.toFixed(2) + ' s' +
       (i0 >= 0 && !COMPARE ? ' · step ' + run0.step[i0] : '');
     const box = $('status');
+    const key = RUNS.map((run) => {
+      const i = indexAt(run, state.t);
+      return [run.status[i], run.detail[i], run.stuck[i], state.t > run.t[run.n - 1] + SC.dt].join();
+    }).join(';');
+    for (const p of PLOTS) p.cursor(state.t);
+    if (box.dataset.key === key) return;
+    box.dataset.key = key;
     box.textContent = '';
     for (const run of RUNS) {
       const i = indexAt(run, state.t);
@@ -1772,9 +1844,9 @@
       const detail = run.details[run.detail[i]];
       b.title = detail ? detail : '';
       box.append(b);
+      if (detail && !after && !COMPARE) box.append(el('span', 'detail', ' ' + detail));
       if (run.stuck[i] && !after) box.append(el('span', 'badge bad', 'stuck'));
     }
-    for (const p of PLOTS) p.cursor(state.t);
   }
 
   let drawPending = false;
