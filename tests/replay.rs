@@ -258,8 +258,10 @@ fn compare_writes_one_page_with_both_runs() {
         let (_, d) = page_data(&dir.join(side).join("replay.html"));
         assert_eq!(d["runs"][0]["label"], side);
     }
-    // The pseudo-inverse side has no dampers: the robot's own limits.
+    // The pseudo-inverse side's command bounds are the robot's limits
+    // (Frankie: |v| ≤ 1 m/s, |ω| ≤ 1.5 rad/s).
     assert_eq!(data["runs"][0]["u_upper"][0], 1.0);
+    assert_eq!(data["runs"][0]["u_upper"][1], 1.5);
 }
 
 /// Float32 numbers of a page's `frames`.
@@ -404,7 +406,16 @@ fn chromium() -> Option<PathBuf> {
 }
 
 /// Runs headless Chromium on `url` with `extra` arguments; returns stdout.
+/// WebGL comes from SwiftShader (`--disable-gpu`; recent versions want
+/// `--enable-unsafe-swiftshader` for it); `--virtual-time-budget` lets the
+/// page load and draw before the screenshot or the DOM dump is taken.
 fn run_chromium(chromium: &Path, url: &str, extra: &[String]) -> String {
+    run_chromium_for(chromium, url, extra, 5000)
+}
+
+/// As [`run_chromium`] with a virtual-time budget of `budget_ms` (a playing
+/// page draws frames all along, and each costs real time in SwiftShader).
+fn run_chromium_for(chromium: &Path, url: &str, extra: &[String], budget_ms: u32) -> String {
     let profile = tempdir_in_target("chromium-profile");
     // stdout goes to a file: a pipe left unread while waiting would fill
     // up with a large DOM dump and stall the browser.
@@ -423,8 +434,8 @@ fn run_chromium(chromium: &Path, url: &str, extra: &[String]) -> String {
             "--enable-unsafe-swiftshader",
             "--window-size=1200,900",
             "--hide-scrollbars",
-            "--virtual-time-budget=5000",
         ])
+        .arg(format!("--virtual-time-budget={budget_ms}"))
         .arg(format!("--user-data-dir={}", profile.display()))
         .args(extra)
         .arg(url)
@@ -562,6 +573,11 @@ fn centroid(points: &[(usize, usize)]) -> (f64, f64) {
 /// Screenshot of `html#fragment`, after checking with a DOM dump that the
 /// page's program ran without an error and has a WebGL context.
 fn shoot(chromium: &Path, html: &Path, fragment: &str, png: &Path) -> Image {
+    shoot_with_dom(chromium, html, fragment, png).0
+}
+
+/// As [`shoot`], with the DOM dump.
+fn shoot_with_dom(chromium: &Path, html: &Path, fragment: &str, png: &Path) -> (Image, String) {
     let url = format!("file://{}#{fragment}", html.display());
     let dom = run_chromium(chromium, &url, &["--dump-dom".into()]);
     let body = dom
@@ -580,7 +596,13 @@ fn shoot(chromium: &Path, html: &Path, fragment: &str, png: &Path) -> Image {
     let _ = std::fs::remove_file(png);
     run_chromium(chromium, &url, &[format!("--screenshot={}", png.display())]);
     assert!(png.exists(), "chromium wrote no screenshot {}", png.display());
-    Image::read(png)
+    (Image::read(png), dom)
+}
+
+/// The time shown by the page (`t = 1.63 s / …` in #time) in a DOM dump.
+fn shown_time(dom: &str) -> f64 {
+    let at = dom.find("id=\"time\">t = ").expect("the time readout") + "id=\"time\">t = ".len();
+    dom[at..].split(' ').next().unwrap().parse().unwrap()
 }
 
 fn screenshot_dir() -> PathBuf {
@@ -595,8 +617,13 @@ fn headless_chromium_draws_the_robot_at_two_times() {
     let dir = run_scenario("s1_whiteboard_qp.toml", "s1-browser");
     let html = dir.join("replay.html");
     let shots = screenshot_dir();
-    let a = shoot(&chromium, &html, "t=1.0", &shots.join("s1_qp_t1.png"));
-    let b = shoot(&chromium, &html, "t=12.0", &shots.join("s1_qp_t12.png"));
+    let (a, dom_a) = shoot_with_dom(&chromium, &html, "t=1.0", &shots.join("s1_qp_t1.png"));
+    let (b, dom_b) = shoot_with_dom(&chromium, &html, "t=12.0", &shots.join("s1_qp_t12.png"));
+    assert_eq!(
+        (shown_time(&dom_a), shown_time(&dom_b)),
+        (1.0, 12.0),
+        "the deep links' times are shown"
+    );
     assert_eq!((a.width, a.height), (1200, 900));
     // The 3D view: wide, in the upper half of the page.
     let view = a.bbox_of(VIEW_BACKGROUND).expect("the 3D view is drawn");
@@ -644,6 +671,12 @@ fn headless_chromium_draws_the_robot_at_two_times() {
         "plots differ by {} pixels",
         differ(view.3 + 1, a.height)
     );
+    // #…&play plays from t = 1 s: within the browser's time budget the
+    // time has moved on (how far depends on the frames the browser ran).
+    let url = format!("file://{}#t=1.0&play", html.display());
+    let dom = run_chromium_for(&chromium, &url, &["--dump-dom".into()], 1000);
+    let t = shown_time(&dom);
+    assert!(t > 1.0 && t <= 18.0, "after playing from 1 s the page shows t = {t} s");
 }
 
 #[test]

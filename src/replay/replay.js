@@ -1856,24 +1856,30 @@
     requestAnimationFrame(() => { drawPending = false; render(); });
   }
 
+  // Playback: one animation-frame loop at a time (a loop ends when its
+  // number is no longer the current one, e.g. after pause and play).
   let lastTs = null;
-  function tick(ts) {
-    if (!state.playing) return;
+  let loop = 0;
+  function tick(id, ts) {
+    if (!state.playing || id !== loop) return;
     if (lastTs !== null) {
       const t = state.t + ((ts - lastTs) / 1000) * state.speed;
-      if (t >= T_END) { seek(T_END); setPlaying(false); } else seek(t);
+      if (t >= T_END) { seek(T_END); setPlaying(false); return; }
+      seek(t);
     }
     lastTs = ts;
-    requestAnimationFrame(tick);
+    requestAnimationFrame((next) => tick(id, next));
   }
 
   function setPlaying(on) {
     state.playing = on;
     $('btn-play').innerHTML = on ? '&#x275A;&#x275A;' : '&#x25B6;';
     lastTs = null;
+    loop += 1;
     if (on) {
       if (state.t >= T_END - 1e-9) seek(0);
-      requestAnimationFrame(tick);
+      const id = loop;
+      requestAnimationFrame((ts) => tick(id, ts));
     } else {
       scheduleHash();
     }
@@ -1968,6 +1974,8 @@
     // Draw at once (no waiting for an animation frame): the page is
     // complete when it has loaded.
     resize();
+    // #…&play starts playing (e.g. for a presentation).
+    if (new URLSearchParams(location.hash.replace(/^#/, '')).has('play')) setPlaying(true);
     document.body.dataset.webgl = gl ? '1' : '0';
     document.body.dataset.ready = '1';
   }
