@@ -419,8 +419,10 @@ impl Layout {
     }
 }
 
+/// Appends the unit quaternion (x, y, z, w) of a rotation matrix (closed
+/// form: the matrices here are rotations already).
 fn push_quaternion(f: &mut Vec<f32>, r: &nalgebra::Matrix3<f64>) {
-    let q = UnitQuaternion::from_matrix(r);
+    let q = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(*r));
     f.extend([q.i as f32, q.j as f32, q.k as f32, q.w as f32]);
 }
 
@@ -437,23 +439,17 @@ fn frames(s: &Scenario, rows: &[LogRow], moving: &[&Obstacle], layout: &Layout) 
         None
     };
     let mut out = Vec::with_capacity(rows.len() * layout.stride);
+    // The platform, the steering angles, the bodies and the EE come first
+    // in a row: a configuration the kinematics refuse (non-finite, as in a
+    // run that failed, or a degenerate steering) leaves them NaN, and the
+    // page does not draw the robot at that row.
+    let robot_part = layout.ee + 7;
     for r in rows {
-        kin.update(&r.q)?;
-        if layout.platform.is_some() {
-            let p = kin.platform_pose().translation.vector;
-            out.extend([p.x as f32, p.y as f32, r.q[2] as f32]);
+        if kin.update(&r.q).is_err() {
+            out.extend(std::iter::repeat_n(f32::NAN, robot_part));
+        } else {
+            robot_geometry(&mut out, &kin, r, &bodies, layout, so..so + ds);
         }
-        out.extend(r.q[so..so + ds].iter().map(|b| *b as f32));
-        for b in &bodies {
-            let frame = kin.body_frame(Body::Link(b.index)).copied().unwrap_or_default();
-            let a = frame.translation.vector;
-            let e = frame * nalgebra::Point3::from(b.end);
-            out.extend([a.x, a.y, a.z, e.x, e.y, e.z].map(|v| v as f32));
-        }
-        let ee = kin.ee_pose();
-        let p = ee.translation.vector;
-        out.extend([p.x as f32, p.y as f32, p.z as f32]);
-        push_quaternion(&mut out, ee.rotation.matrix());
         let target = s.reference.sample(r.t);
         let p = target.position;
         out.extend([p.x as f32, p.y as f32, p.z as f32]);
@@ -469,6 +465,32 @@ fn frames(s: &Scenario, rows: &[LogRow], moving: &[&Obstacle], layout: &Layout) 
         debug_assert_eq!(out.len() % layout.stride, 0);
     }
     Ok(out)
+}
+
+/// The robot's part of a row of `frames`, from the kinematics at the row's q.
+fn robot_geometry(
+    out: &mut Vec<f32>,
+    kin: &Kinematics,
+    r: &LogRow,
+    bodies: &[ArmBody],
+    layout: &Layout,
+    steer: std::ops::Range<usize>,
+) {
+    if layout.platform.is_some() {
+        let p = kin.platform_pose().translation.vector;
+        out.extend([p.x as f32, p.y as f32, r.q[2] as f32]);
+    }
+    out.extend(r.q[steer].iter().map(|b| *b as f32));
+    for b in bodies {
+        let frame = kin.body_frame(Body::Link(b.index)).copied().unwrap_or_default();
+        let a = frame.translation.vector;
+        let e = frame * nalgebra::Point3::from(b.end);
+        out.extend([a.x, a.y, a.z, e.x, e.y, e.z].map(|v| v as f32));
+    }
+    let ee = kin.ee_pose();
+    let p = ee.translation.vector;
+    out.extend([p.x as f32, p.y as f32, p.z as f32]);
+    push_quaternion(out, ee.rotation.matrix());
 }
 
 fn run_json(out: &mut String, s: &Scenario, run: &ReplayRun, moving: &[&Obstacle]) -> Result<()> {
@@ -677,6 +699,30 @@ mod tests {
         base64_f32(&mut s, &[1.0, -2.5]);
         // 1.0 = 00 00 80 3f, −2.5 = 00 00 20 c0.
         assert_eq!(s, "AACAPwAAIMA=");
+    }
+
+    #[test]
+    fn a_row_the_kinematics_refuse_leaves_the_robot_out_of_that_row() {
+        let mut scenario = Scenario::builtin("blackboard").unwrap();
+        scenario.simulation.duration = 0.05;
+        let mut controller = scenario.controller().unwrap();
+        let mut monitor = scenario.monitor().unwrap();
+        let outcome = crate::sim::simulate(
+            controller.as_mut(),
+            &mut scenario.reference.clone(),
+            &mut monitor,
+            &scenario.q0,
+            &scenario.simulation,
+            &mut |_| {},
+        )
+        .unwrap();
+        let mut rows = outcome.rows;
+        rows[2].q[0] = f64::NAN;
+        let summary = Summary::from_rows(&scenario.name, "pinv", monitor.task(), &rows, None);
+        let run = ReplayRun::new(&scenario, "pinv", &rows, &summary).unwrap();
+        let html = replay_html(&scenario, &[run]).unwrap();
+        let data: Value = serde_json::from_str(embedded_json(&html).unwrap()).unwrap();
+        assert_eq!(data["runs"][0]["q"][2 * scenario.robot.nq()], Value::Null);
     }
 
     #[test]

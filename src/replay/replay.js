@@ -350,6 +350,7 @@
     const lo = [Infinity, Infinity, 0], hi = [-Infinity, -Infinity, 0.5];
     const points = [];
     const add = (p, r) => {
+      if (!p.every(isFinite)) return;
       for (let k = 0; k < 3; k++) {
         lo[k] = Math.min(lo[k], p[k] - (r || 0));
         hi[k] = Math.max(hi[k], p[k] + (r || 0));
@@ -756,6 +757,7 @@
       const step = Math.max(1, Math.floor(run.n / 40));
       for (let i = 0; i < run.n; i += step) {
         const g = frameAt(run, i);
+        if (!g.ee.every(isFinite)) continue;
         let own = null;
         if (g.platform && P) {
           const r = P.shape === 'box' ? Math.hypot(P.half_extents[0], P.half_extents[1]) : P.radius;
@@ -894,9 +896,11 @@
     for (let i = 0; i < 4; i++) gl.disableVertexAttribArray(i);
   }
 
-  // The meshes of the robot in one row: [mesh, matrices, colour] triples.
+  // The meshes of the robot in one row: [mesh, matrices, colour] triples
+  // (none in a row whose configuration the kinematics refused).
   function robotParts(g, platformColor) {
     const parts = [];
+    if (!g.ee.every(isFinite)) return parts;
     if (g.platform && ROBOT.platform) {
       const P = ROBOT.platform;
       const R = rotZ(g.platform[2]);
@@ -1145,7 +1149,7 @@
     // EE and reference markers.
     vp.runs.forEach((k) => {
       const g = frames[k];
-      drawMesh(SPHERE, model(IDENTITY, g.ee, [0.022, 0.022, 0.022]), hexRgb(RUNS[k].color), 1);
+      if (g.ee.every(isFinite)) drawMesh(SPHERE, model(IDENTITY, g.ee, [0.022, 0.022, 0.022]), hexRgb(RUNS[k].color), 1);
     });
     drawMesh(SPHERE, model(IDENTITY, primary.ref, [0.014, 0.014, 0.014]), hexRgb(COMPARE ? C.gray : C.red), 1);
     disableAttribs();
@@ -1165,6 +1169,7 @@
       drawLine(P.ee, hexRgb(ee), 2.5, null, 0, i);
       // EE frame: x red, y green, z blue.
       const g = frames[k];
+      if (!g.ee.every(isFinite)) continue;
       const axes = [0, 1, 2].map((c) => [g.eeR[c], g.eeR[3 + c], g.eeR[6 + c]]);
       const len = 0.1;
       TRIAD = lineBuffer(axes.map((a) => [g.ee, V.add(g.ee, V.scale(a, len)), 0, 0]), TRIAD);
