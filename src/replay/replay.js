@@ -821,7 +821,7 @@
         if (w <= 0.05) return false;
         const x = (M[0] * p[0] + M[4] * p[1] + M[8] * p[2] + M[12]) / w;
         const y = (M[1] * p[0] + M[5] * p[1] + M[9] * p[2] + M[13]) / w;
-        return Math.abs(x) < 0.94 && Math.abs(y) < 0.9;
+        return Math.abs(x) < 0.9 && Math.abs(y) < 0.86;
       });
     };
     let lo = 0.1 * view.dist, hi = 3 * view.dist;
@@ -851,10 +851,6 @@
   }
 
   // Draw calls.
-  function useMesh(prog) {
-    gl.useProgram(prog.p);
-  }
-
   function drawMesh(m, mat, color, shade) {
     gl.bindBuffer(gl.ARRAY_BUFFER, m.vb);
     gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, m.ib);
@@ -1108,7 +1104,7 @@
     const light = lightDir();
     const primary = frames[vp.runs[0]];
     // Ground.
-    useMesh(MESH);
+    gl.useProgram(MESH.p);
     gl.uniformMatrix4fv(MESH.u.uViewProj, false, M);
     gl.uniform3fv(MESH.u.uLight, light);
     gl.uniform3fv(MESH.u.uEye, eye);
@@ -1134,7 +1130,7 @@
       return robotParts(frames[k], platformColor);
     });
     const obstacles = obstacleParts(primary);
-    useMesh(MESH);
+    gl.useProgram(MESH.p);
     gl.enable(gl.STENCIL_TEST);
     gl.stencilFunc(gl.EQUAL, 0, 0xff);
     gl.stencilOp(gl.KEEP, gl.KEEP, gl.INCR);
@@ -1151,7 +1147,7 @@
       const g = frames[k];
       if (g.ee.every(isFinite)) drawMesh(SPHERE, model(IDENTITY, g.ee, [0.022, 0.022, 0.022]), hexRgb(RUNS[k].color), 1);
     });
-    drawMesh(SPHERE, model(IDENTITY, primary.ref, [0.014, 0.014, 0.014]), hexRgb(COMPARE ? C.gray : C.red), 1);
+    drawMesh(SPHERE, model(IDENTITY, primary.ref, [0.02, 0.02, 0.02]), hexRgb(COMPARE ? C.gray : C.red), 1);
     disableAttribs();
     // Paths: the reference whole, the robot's paths bold up to now and faint after.
     gl.useProgram(LINE.p);
@@ -1177,7 +1173,7 @@
     }
     disableAttribs();
     // Transparent obstacles, far to near, front faces only.
-    useMesh(MESH);
+    gl.useProgram(MESH.p);
     gl.enable(gl.CULL_FACE);
     gl.cullFace(gl.BACK);
     gl.depthMask(false);
@@ -1311,13 +1307,13 @@
     };
     if (COMPARE) {
       for (const run of RUNS) item(run.color, run.name + ': platform, EE path', false, 'block');
-      item(C.gray, 'EE reference', true);
+      item(C.gray, 'EE reference (ball: now)', true);
     } else {
       const shape = ROBOT.platform ? ROBOT.platform.shape : null;
       if (ROBOT.mobile) item(C.orange, 'platform' + (shape ? ' (collision ' + shape + ')' : '') + ' and its path', false, 'block');
       item(ROBOT_ARM, 'arm (collision capsules)', false, 'block');
       item(C.blue, 'EE path (bold: so far)');
-      item(C.red, 'EE reference', true);
+      item(C.red, 'EE reference (ball: now)', true);
     }
     if (SC.decomposed) item(C.purple, 'platform reference', true);
     if (DATA.obstacles.length) {
@@ -1377,7 +1373,7 @@
       cameraChanged();
     }, { passive: false });
     const reset = () => {
-      Object.assign(cam, structuredCloneView(HOME));
+      Object.assign(cam, copyView(HOME));
       cameraChanged();
       viewMoved = false;
     };
@@ -1400,7 +1396,7 @@
     }
   }
 
-  function structuredCloneView(v) {
+  function copyView(v) {
     return { target: v.target.slice(), az: v.az, el: v.el, dist: v.dist };
   }
 
@@ -1969,7 +1965,7 @@
     }
     const r = $('view').getBoundingClientRect();
     HOME = homeView(boxes.view, r.width / Math.max(1, r.height) / (COMPARE && layout === 'side' ? RUNS.length : 1));
-    Object.assign(cam, structuredCloneView(HOME));
+    Object.assign(cam, copyView(HOME));
     bindCamera();
     bindTime();
     const t = readHash();
