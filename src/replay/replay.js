@@ -1210,6 +1210,19 @@
       ctx2d.rect(ox, 0, w, h);
       ctx2d.clip();
       const placed = [];
+      // Side by side: each half's controller name, on a patch of the
+      // background at the top; the labels below keep clear of it.
+      if (layout === 'side') {
+        const run = RUNS[vp.runs[0]];
+        ctx2d.font = 'bold 13px "DejaVu Sans", Arial, sans-serif';
+        ctx2d.textAlign = 'center';
+        const tw = ctx2d.measureText(run.name).width + 16;
+        ctx2d.fillStyle = 'rgba(251,251,252,0.92)';
+        ctx2d.fillRect(ox + w / 2 - tw / 2, 6, tw, 20);
+        ctx2d.fillStyle = run.color;
+        ctx2d.fillText(run.name, ox + w / 2, 21);
+        placed.push([ox + w / 2 - tw / 2, 0, ox + w / 2 + tw / 2, 28]);
+      }
       // `avoid`: leave the label out where it would overlap one placed before.
       const text = (s, p, color, font, align, avoid) => {
         const q = project(p);
@@ -1275,24 +1288,21 @@
         const at = [p[0], p[1], p[2] + top + 0.06];
         if (visible(at, k)) text(ob.name, at, '#555', null, null, true);
       });
-      if (layout === 'side') {
-        const run = RUNS[vp.runs[0]];
-        ctx2d.font = 'bold 13px "DejaVu Sans", Arial, sans-serif';
-        ctx2d.textAlign = 'center';
-        ctx2d.fillStyle = run.color;
-        ctx2d.fillText(run.name, ox + w / 2, 20);
-        if (vp.x > 0) {
-          ctx2d.fillStyle = '#c9cdd3';
-          ctx2d.fillRect(ox, 0, 1, h);
-        }
+      if (vp.x > 0) {
+        ctx2d.fillStyle = '#c9cdd3';
+        ctx2d.fillRect(ox, 0, 1, h);
       }
       ctx2d.restore();
     }
-    // Scale: the grid's spacing.
+    // Scale: the grid's spacing, on a patch of the background.
+    const scale = 'grid ' + GRID.step + ' m, bold lines every ' + 5 * GRID.step + ' m';
     ctx2d.font = '11px "DejaVu Sans", Arial, sans-serif';
     ctx2d.textAlign = 'right';
+    const sw = ctx2d.measureText(scale).width;
+    ctx2d.fillStyle = 'rgba(251,251,252,0.9)';
+    ctx2d.fillRect(W / DPR - 16 - sw, H / DPR - 24, sw + 12, 20);
     ctx2d.fillStyle = '#666';
-    ctx2d.fillText('grid ' + GRID.step + ' m, bold lines every ' + 5 * GRID.step + ' m', W / DPR - 10, H / DPR - 10);
+    ctx2d.fillText(scale, W / DPR - 10, H / DPR - 10);
   }
 
   function buildLegend() {
