@@ -634,12 +634,12 @@ fn compare_many(
     let labels = tandem::report::run_labels(&scenarios);
     let dir = out.unwrap_or_else(|| tandem::report::default_out_dir(&scenarios[0].name, "-compare"));
     let mut files: Vec<&str> = labels.iter().map(String::as_str).collect();
-    files.extend(["comparison.md", "comparison.json", "comparison.svg"]);
+    files.extend(["comparison.md", "comparison.json", "comparison.svg", "replay.html"]);
     tandem::report::prepare_out_dir(&dir, &files, force)?;
     let report = tandem::report::compare_many_to_dir(&scenarios, &dir)?;
     print!("{}", report.table);
     println!(
-        "wrote {}/{{{}/, comparison.md, comparison.json, comparison.svg}}",
+        "wrote {}/{{{}/, comparison.md, comparison.json, comparison.svg, replay.html}}",
         dir.display(),
         labels.join("/, ")
     );

@@ -636,8 +636,9 @@ pub fn run_labels(scenarios: &[Scenario]) -> Vec<String> {
 /// Runs each scenario with its own controller (pinv, qp, decomposed, a QP
 /// with tasks, …) on the problem they share ([`check_same_problem`]) and
 /// writes one folder per run (as [`run_to_dir`]), `comparison.md` (one
-/// column per run), `comparison.json` and `comparison.svg` (the runs
-/// overlaid on one time axis).
+/// column per run), `comparison.json`, `comparison.svg` (the runs
+/// overlaid on one time axis) and `replay.html` (every run in one 3D
+/// replay, on one time axis).
 pub fn compare_many_to_dir(scenarios: &[Scenario], out_dir: &Path) -> Result<ManyComparison> {
     check_same_problem(scenarios)?;
     let labels = run_labels(scenarios);
@@ -753,5 +754,11 @@ pub fn compare_many_to_dir(scenarios: &[Scenario], out_dir: &Path) -> Result<Man
         .map(|(l, r)| (l.as_str(), r.figure_rows.as_slice()))
         .collect();
     crate::plot::write_comparison_many(&scenarios[0].description, &overlay, &out_dir.join("comparison.svg"))?;
+    let replay_runs = scenarios
+        .iter()
+        .zip(&runs)
+        .map(|(s, (label, r))| crate::replay::ReplayRun::new(s, label, &r.figure_rows, &r.summary))
+        .collect::<Result<Vec<_>>>()?;
+    crate::replay::write_replay(&scenarios[0], &replay_runs, &out_dir.join("replay.html"))?;
     Ok(ManyComparison { runs, table })
 }
