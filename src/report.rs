@@ -416,6 +416,16 @@ pub fn check_comparable(scenario: &Scenario) -> Result<()> {
 /// failed is said so in the table (`run` row) and in `comparison.json`
 /// (its summary's `error`); [`Comparison::failed`] tells the caller.
 pub fn compare_to_dir(scenario: &Scenario, out_dir: &Path) -> Result<Comparison> {
+    compare_to_dir_with(scenario, out_dir, &mut |_, _| {})
+}
+
+/// As [`compare_to_dir`]; `on_row` also sees every row of each side, with
+/// the side's name (`pinv`, `qp`).
+pub fn compare_to_dir_with(
+    scenario: &Scenario,
+    out_dir: &Path,
+    on_row: &mut dyn FnMut(&str, &LogRow),
+) -> Result<Comparison> {
     check_comparable(scenario)?;
     let mut pinv = scenario.pinv_controller()?;
     let mut qp = scenario.qp_controller()?;
@@ -425,8 +435,14 @@ pub fn compare_to_dir(scenario: &Scenario, out_dir: &Path) -> Result<Comparison>
         ..Default::default()
     };
     let mut vq = vp;
-    let rp = run_controller_to_dir_with(scenario, &mut pinv, &out_dir.join("pinv"), false, &mut |r| vp.push(r))?;
-    let rq = run_controller_to_dir_with(scenario, &mut qp, &out_dir.join("qp"), false, &mut |r| vq.push(r))?;
+    let rp = run_controller_to_dir_with(scenario, &mut pinv, &out_dir.join("pinv"), false, &mut |r| {
+        vp.push(r);
+        on_row("pinv", r)
+    })?;
+    let rq = run_controller_to_dir_with(scenario, &mut qp, &out_dir.join("qp"), false, &mut |r| {
+        vq.push(r);
+        on_row("qp", r)
+    })?;
     let opt = |v: Option<f64>, digits: usize| v.map_or("–".to_string(), |x| format!("{x:.digits$}"));
     let mut table = format!("| {} | pinv | qp |\n|---|---|---|\n", scenario.name);
     let (vp, vq) = ((vp.distance, vp.joints), (vq.distance, vq.joints));
@@ -613,6 +629,16 @@ pub fn run_labels(scenarios: &[Scenario]) -> Vec<String> {
 /// column per run), `comparison.json` and `comparison.svg` (the runs
 /// overlaid on one time axis).
 pub fn compare_many_to_dir(scenarios: &[Scenario], out_dir: &Path) -> Result<ManyComparison> {
+    compare_many_to_dir_with(scenarios, out_dir, &mut |_, _| {})
+}
+
+/// As [`compare_many_to_dir`]; `on_row` also sees every row of each run,
+/// with the run's label (see [`run_labels`]).
+pub fn compare_many_to_dir_with(
+    scenarios: &[Scenario],
+    out_dir: &Path,
+    on_row: &mut dyn FnMut(&str, &LogRow),
+) -> Result<ManyComparison> {
     check_same_problem(scenarios)?;
     let labels = run_labels(scenarios);
     let mut runs = Vec::with_capacity(scenarios.len());
@@ -633,8 +659,10 @@ pub fn compare_many_to_dir(scenarios: &[Scenario], out_dir: &Path) -> Result<Man
             stopping,
             ..Default::default()
         };
-        let report =
-            run_controller_to_dir_with(s, controller.as_mut(), &out_dir.join(label), false, &mut |r| v.push(r))?;
+        let report = run_controller_to_dir_with(s, controller.as_mut(), &out_dir.join(label), false, &mut |r| {
+            v.push(r);
+            on_row(label, r)
+        })?;
         violations.push(v);
         runs.push((label.clone(), report));
     }
