@@ -129,8 +129,16 @@ fn classes(py: Python<'_>) -> &Classes {
     CLASSES.get_or_init(py, || create(py).expect("the tandem exception classes are defined"))
 }
 
+/// Panics inside the guard of calls into the core, to check from the test
+/// suite that a panic becomes `tandem.InternalError` (not a crash).
+#[pyfunction]
+fn _panic_for_tests(message: &str) -> PyResult<()> {
+    core("_panic_for_tests", || -> tandem::Result<()> { panic!("{message}") })
+}
+
 /// Adds the classes to the module.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
     let py = m.py();
     let c = CLASSES.get_or_try_init(py, || create(py))?;
     for (name, ty) in [
