@@ -156,7 +156,7 @@ impl Scenario {
         let c = core("Scenario.controller", || {
             Ok(match s.controller.kind() {
                 ControllerKind::Pinv => AnyController::Pinv(s.pinv_controller()?),
-                ControllerKind::Qp => AnyController::Qp(s.qp_controller()?),
+                ControllerKind::Qp => AnyController::Qp(Box::new(s.qp_controller()?)),
                 ControllerKind::Decomposed => AnyController::Decomposed(SendDecomposed(s.decomposed_controller()?)),
             })
         })?;
@@ -174,7 +174,7 @@ impl Scenario {
     /// QP defaults with its task, criteria and obstacles otherwise).
     fn qp_controller(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
         let c = core("Scenario.qp_controller", || self.inner.qp_controller())?;
-        wrap(py, &Arc::new(self.inner.robot.clone()), AnyController::Qp(c))
+        wrap(py, &Arc::new(self.inner.robot.clone()), AnyController::Qp(Box::new(c)))
     }
 
     fn __repr__(&self) -> String {

@@ -38,7 +38,8 @@ unsafe impl Send for SendDecomposed {}
 /// One of the three laws.
 pub enum AnyController {
     Pinv(CorePinv),
-    Qp(CoreQp),
+    // Boxed: a QP controller is several kB, the other laws much less.
+    Qp(Box<CoreQp>),
     Decomposed(SendDecomposed),
 }
 
@@ -46,7 +47,7 @@ impl AnyController {
     fn as_dyn(&mut self) -> &mut dyn tandem::control::Controller {
         match self {
             AnyController::Pinv(c) => c,
-            AnyController::Qp(c) => c,
+            AnyController::Qp(c) => c.as_mut(),
             AnyController::Decomposed(c) => &mut c.0,
         }
     }
@@ -54,7 +55,7 @@ impl AnyController {
     fn as_ref(&self) -> &dyn tandem::control::Controller {
         match self {
             AnyController::Pinv(c) => c,
-            AnyController::Qp(c) => c,
+            AnyController::Qp(c) => c.as_ref(),
             AnyController::Decomposed(c) => &c.0,
         }
     }
@@ -623,12 +624,11 @@ fn stuck_settings(d: &Bound<'_, PyDict>) -> PyResult<StuckDetection> {
     Ok(s)
 }
 
+/// A damper's (influence, stopping, gain) and the dict it came from, if any.
+type Damper<'py> = ((f64, f64, f64), Option<Bound<'py, PyDict>>);
+
 /// `(influence, stopping, gain)` or a dict with those keys and `extra`.
-fn damper_triple<'py>(
-    obj: &Bound<'py, PyAny>,
-    field: &str,
-    extra: &[&str],
-) -> PyResult<((f64, f64, f64), Option<Bound<'py, PyDict>>)> {
+fn damper_triple<'py>(obj: &Bound<'py, PyAny>, field: &str, extra: &[&str]) -> PyResult<Damper<'py>> {
     if let Ok(d) = obj.cast::<PyDict>() {
         let mut keys = vec!["influence", "stopping", "gain"];
         keys.extend_from_slice(extra);
@@ -874,7 +874,7 @@ impl QpBuilder {
         let robot = self.robot.bind(py).get().inner.clone();
         let b = guarded("QpBuilder.build", || self.make(py, &robot))?;
         let c = core("QpBuilder.build", || b.build())?;
-        wrap(py, &robot, AnyController::Qp(c))
+        wrap(py, &robot, AnyController::Qp(Box::new(c)))
     }
 }
 
@@ -1121,7 +1121,7 @@ impl QpController {
         let r = robot.get().inner.clone();
         let qb = guarded("QpController", || builder.make(py, &r))?;
         let c = core("QpController", || qb.build())?;
-        let base = Controller::new(py, &r, AnyController::Qp(c))?;
+        let base = Controller::new(py, &r, AnyController::Qp(Box::new(c)))?;
         let shared = base.shared.clone();
         Ok(PyClassInitializer::from(base).add_subclass(QpController { shared }))
     }
@@ -1154,7 +1154,7 @@ impl QpController {
 
     /// ``(G, h)`` of the last cycle: G of shape (n_in, n_u), h of shape
     /// (n_in,); a row that does not apply is ``0 ≤ 1``.
-    fn inequalities<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>)> {
+    fn inequalities<'py>(&self, py: Python<'py>) -> PyResult<crate::convert::MatrixVector<'py>> {
         let (g, h) = self.qp("QpController.inequalities", |q| q.inequalities())?;
         Ok((crate::convert::arr2(py, &g), arr1(py, &h)))
     }

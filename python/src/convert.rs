@@ -243,6 +243,12 @@ pub fn pose(
     ))
 }
 
+/// A matrix and a vector (e.g. `(G, h)`).
+pub type MatrixVector<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>);
+
+/// Two vectors (e.g. an axis and a point on it).
+pub type TwoVectors<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
+
 /// A new 1-D array.
 pub fn arr1<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_slice(py, v)

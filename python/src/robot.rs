@@ -681,11 +681,7 @@ impl Kinematics {
 
     /// The world axis z_i and a point O_i on it of arm joint i (0-based):
     /// two arrays of shape (3,).
-    fn joint_axis<'py>(
-        &self,
-        py: Python<'py>,
-        i: usize,
-    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    fn joint_axis<'py>(&self, py: Python<'py>, i: usize) -> PyResult<crate::convert::TwoVectors<'py>> {
         self.valid()?;
         let (z, o) = self
             .kin
