@@ -9,6 +9,7 @@ calls release the GIL): pass --threads.
 """
 
 import argparse
+import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 
@@ -28,9 +29,14 @@ def main():
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--threads", action="store_true", help="a thread pool instead of processes")
     a = p.parse_args()
-    pool = ThreadPoolExecutor if a.threads else ProcessPoolExecutor
+    if a.threads:
+        pool = ThreadPoolExecutor(max_workers=a.workers)
+    else:
+        # Fresh worker processes ("spawn"): a forked child would inherit a
+        # copy of the parent's thread pools without their threads.
+        pool = ProcessPoolExecutor(max_workers=a.workers, mp_context=multiprocessing.get_context("spawn"))
     t0 = time.perf_counter()
-    with pool(max_workers=a.workers) as ex:
+    with pool as ex:
         reports = list(ex.map(shard, [(a.robot, a.runs, a.seed, k, a.workers) for k in range(a.workers)]))
     merged = tandem.merge_stress(reports)
     t1 = time.perf_counter()
