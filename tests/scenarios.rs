@@ -218,7 +218,11 @@ fn every_scenario_file_reproduces_the_outcome_its_header_states() {
             "s1_whiteboard_coordinated" => {
                 has("Why it works");
                 has("7e−8");
-                assert!(sum.tracking_error_final <= 1e-3, "final ‖e‖ {}", sum.tracking_error_final);
+                assert!(
+                    sum.tracking_error_final <= 1e-3,
+                    "final ‖e‖ {}",
+                    sum.tracking_error_final
+                );
                 assert!(d_min >= 0.03 - 1e-4, "d_min {d_min}");
                 assert!(sum.min_joint_limit_margin.unwrap() > 0.0, "joint limits hold");
                 assert_eq!(sum.status_counts.get("solved"), Some(&sum.steps));
@@ -226,7 +230,11 @@ fn every_scenario_file_reproduces_the_outcome_its_header_states() {
             }
             "s1_whiteboard_decomposed" => {
                 has("0.014 m");
-                assert!(sum.tracking_error_final <= 1e-3, "final ‖e‖ {}", sum.tracking_error_final);
+                assert!(
+                    sum.tracking_error_final <= 1e-3,
+                    "final ‖e‖ {}",
+                    sum.tracking_error_final
+                );
                 near("d_min", d_min, 0.0142, 2e-4);
             }
             "s3_sideways_decomposed" => {
