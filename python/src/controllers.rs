@@ -20,20 +20,9 @@ use tandem::control::{
     Priorities, PseudoInverse, QpController as CoreQp, SolverSettings, StuckDetection,
 };
 
-/// A decomposed controller that can move between threads.
-///
-/// `DecomposedController` holds its platform tracker as a
-/// `Box<dyn PlatformTracker>` without a `Send` bound. The binding builds it
-/// only with the core's own trackers (`TransverseFunctionController`,
-/// `FeasibleTracker`: plain numbers), through the builder or a scenario
-/// file; no tracker of the caller's can reach it.
+/// A decomposed controller held by the binding (`Send`: platform trackers
+/// are `Send`).
 pub struct SendDecomposed(pub DecomposedController);
-
-// SAFETY: see the type's documentation: every tracker a `SendDecomposed`
-// can hold is made of plain `f64` fields, which are `Send`; the rest of the
-// controller is `Send` (checked by the compiler for the other fields through
-// `PinvController`, which holds the same `Tracking`).
-unsafe impl Send for SendDecomposed {}
 
 /// One of the three laws.
 pub enum AnyController {

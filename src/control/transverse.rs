@@ -119,7 +119,7 @@ pub struct TrackerOutput {
 /// A unicycle platform tracker: from the platform pose g, the reference g_r
 /// and its body velocity ν_r to (v, ω) and the rate of an internal scalar
 /// state.
-pub trait PlatformTracker: std::fmt::Debug {
+pub trait PlatformTracker: std::fmt::Debug + Send {
     /// One evaluation; `state` is the tracker's internal state (α).
     fn command(&mut self, g: &Pose2, g_r: &Pose2, nu_r: &Vector3<f64>, state: f64) -> TrackerOutput;
     /// Name for summaries.
