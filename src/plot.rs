@@ -75,6 +75,16 @@ impl Panel {
         );
     }
 
+    /// A circle of data radius r (the panel has equal axes).
+    fn circle(&self, svg: &mut String, c: (f64, f64), r: f64, fill: &str, stroke: &str) {
+        let (a, b) = self.map(c.0, c.1);
+        let rr = r / (self.xr.1 - self.xr.0) * self.w;
+        let _ = writeln!(
+            svg,
+            "<circle cx=\"{a:.2}\" cy=\"{b:.2}\" r=\"{rr:.2}\" fill=\"{fill}\" stroke=\"{stroke}\" stroke-width=\"1\"/>"
+        );
+    }
+
     fn axes(&self, svg: &mut String, xlabel: &str, ylabel: &str, title: &str) {
         let _ = writeln!(
             svg,
@@ -252,41 +262,76 @@ fn circle_pts(c: (f64, f64), r: f64) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// Obstacle outline in the x–y plane (world), or `None` for a half-space.
-fn obstacle_outline(shape: &ObstacleShape, pose: &crate::Transform) -> Option<Vec<(f64, f64)>> {
-    let local: Vec<Vector3<f64>> = match shape {
-        ObstacleShape::Ball { radius } => circle_pts((0.0, 0.0), *radius)
-            .into_iter()
-            .map(|(x, y)| Vector3::new(x, y, 0.0))
-            .collect(),
-        ObstacleShape::Cylinder { radius, .. } | ObstacleShape::Capsule { radius, .. } => {
-            circle_pts((0.0, 0.0), *radius)
-                .into_iter()
-                .map(|(x, y)| Vector3::new(x, y, 0.0))
-                .collect()
+/// An obstacle element's footprint in the x–y plane (world).
+enum Outline {
+    Circle((f64, f64), f64),
+    Polygon(Vec<(f64, f64)>),
+}
+
+impl Outline {
+    /// Bounding rectangle (x min, x max, y min, y max).
+    fn bounds(&self) -> (f64, f64, f64, f64) {
+        match self {
+            Outline::Circle((x, y), r) => (x - r, x + r, y - r, y + r),
+            Outline::Polygon(p) => p.iter().fold(
+                (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY),
+                |(a, b, c, d), (x, y)| (a.min(*x), b.max(*x), c.min(*y), d.max(*y)),
+            ),
         }
-        ObstacleShape::Cuboid { half_extents: h } => vec![
-            Vector3::new(-h[0], -h[1], 0.0),
-            Vector3::new(h[0], -h[1], 0.0),
-            Vector3::new(h[0], h[1], 0.0),
-            Vector3::new(-h[0], h[1], 0.0),
-        ],
-        ObstacleShape::ConvexPolyhedron { points } => {
-            let mut p: Vec<(f64, f64)> = points.iter().map(|p| (p[0], p[1])).collect();
-            p.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
-            hull(&p).into_iter().map(|(x, y)| Vector3::new(x, y, 0.0)).collect()
-        }
-        ObstacleShape::HalfSpace { .. } => return None,
+    }
+}
+
+/// The footprints of an obstacle's elements (its outline at z = 0 of its
+/// frame for a single shape; one per sphere, box, triangle or hull of a
+/// set), empty for a half-space.
+fn obstacle_outlines(shape: &ObstacleShape, pose: &crate::Transform) -> Vec<Outline> {
+    let world = |p: &[(f64, f64)]| -> Outline {
+        Outline::Polygon(
+            p.iter()
+                .map(|(x, y)| {
+                    let w = pose * nalgebra::Point3::new(*x, *y, 0.0);
+                    (w.x, w.y)
+                })
+                .collect(),
+        )
     };
-    Some(
-        local
+    let at = |c: &[f64; 3]| {
+        let w = pose * nalgebra::Point3::from(*c);
+        (w.x, w.y)
+    };
+    let rect = |c: (f64, f64), h: [f64; 3]| {
+        vec![
+            (c.0 - h[0], c.1 - h[1]),
+            (c.0 + h[0], c.1 - h[1]),
+            (c.0 + h[0], c.1 + h[1]),
+            (c.0 - h[0], c.1 + h[1]),
+        ]
+    };
+    let hull_of = |points: &[[f64; 3]]| {
+        let mut p: Vec<(f64, f64)> = points.iter().map(|p| (p[0], p[1])).collect();
+        p.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        hull(&p)
+    };
+    match shape {
+        ObstacleShape::Ball { radius }
+        | ObstacleShape::Cylinder { radius, .. }
+        | ObstacleShape::Capsule { radius, .. } => {
+            vec![Outline::Circle(at(&[0.0; 3]), *radius)]
+        }
+        ObstacleShape::Cuboid { half_extents: h } => vec![world(&rect((0.0, 0.0), *h))],
+        ObstacleShape::ConvexPolyhedron { points } => vec![world(&hull_of(points))],
+        ObstacleShape::HalfSpace { .. } => vec![],
+        ObstacleShape::Spheres { radius, centres } => centres.iter().map(|c| Outline::Circle(at(c), *radius)).collect(),
+        ObstacleShape::Boxes { half_extents, centres } => centres
             .iter()
-            .map(|p| {
-                let w = pose * nalgebra::Point3::from(*p);
-                (w.x, w.y)
-            })
+            .map(|c| world(&rect((c[0], c[1]), *half_extents)))
             .collect(),
-    )
+        ObstacleShape::TriangleMesh { vertices, triangles } => triangles
+            .iter()
+            .map(|t| world(&t.map(|k| (vertices[k as usize][0], vertices[k as usize][1]))))
+            .collect(),
+        ObstacleShape::ConvexHulls { hulls } => hulls.iter().map(|h| world(&hull_of(h))).collect(),
+    }
 }
 
 /// Monotone-chain convex hull of sorted points.
@@ -350,14 +395,39 @@ fn topview(scenario: &Scenario, rows: &[LogRow]) -> Result<String> {
     }
     let mut xs: Vec<f64> = ee.iter().chain(&base).chain(&reference).map(|p| p.0).collect();
     let mut ys: Vec<f64> = ee.iter().chain(&base).chain(&reference).map(|p| p.1).collect();
-    let outlines: Vec<Vec<(f64, f64)>> = scenario
+    // The view: the paths, and the obstacles within VIEW_REACH of them (a
+    // world of thousands of obstacles does not shrink the robot to a dot);
+    // what lies outside is clipped.
+    const VIEW_REACH: f64 = 1.5;
+    let (px, py) = (range(xs.iter().copied()), range(ys.iter().copied()));
+    let near = |b: (f64, f64, f64, f64)| {
+        b.1 >= px.0 - VIEW_REACH && b.0 <= px.1 + VIEW_REACH && b.3 >= py.0 - VIEW_REACH && b.2 <= py.1 + VIEW_REACH
+    };
+    // Per obstacle: its footprints at t = 0, and for a moving one the path
+    // of its frame over the run.
+    let t_end = rows.last().map_or(0.0, |r| r.t);
+    type Drawn = (Vec<Outline>, Option<[(f64, f64); 2]>, bool);
+    let drawn: Vec<Drawn> = scenario
         .obstacles
         .iter()
-        .filter_map(|o| obstacle_outline(&o.shape, &o.pose))
+        .map(|o| {
+            let outlines: Vec<Outline> = obstacle_outlines(&o.shape, &o.pose)
+                .into_iter()
+                .filter(|ol| near(ol.bounds()))
+                .collect();
+            let track = (o.velocity != Vector3::zeros()).then(|| {
+                let (a, b) = (o.pose.translation.vector, o.pose_at(t_end).translation.vector);
+                [(a.x, a.y), (b.x, b.y)]
+            });
+            (outlines, track, o.shape.is_set())
+        })
         .collect();
-    for o in &outlines {
-        xs.extend(o.iter().map(|p| p.0));
-        ys.extend(o.iter().map(|p| p.1));
+    for (outlines, _, _) in &drawn {
+        for o in outlines {
+            let (x0, x1, y0, y1) = o.bounds();
+            xs.extend([x0, x1]);
+            ys.extend([y0, y1]);
+        }
     }
     let (mut xr, mut yr) = (range(xs.into_iter()), range(ys.into_iter()));
     let margin = 0.4;
@@ -384,9 +454,31 @@ fn topview(scenario: &Scenario, rows: &[LogRow]) -> Result<String> {
         h + 90.0
     );
     panel.axes(&mut svg, "x [m]", "y [m]", &format!("{} — top view", scenario.name));
-    for o in &outlines {
-        panel.polygon(&mut svg, o, "#bbbbbb", "#555555");
+    let _ = writeln!(
+        svg,
+        "<clipPath id=\"view\"><rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\"/></clipPath><g clip-path=\"url(#view)\">",
+        panel.x0, panel.y0, panel.w, panel.h
+    );
+    for (outlines, track, set) in &drawn {
+        // The elements of a set are drawn without outline strokes, so that
+        // hundreds of them stay readable as a shaded region; a moving
+        // obstacle is lighter, with its path dashed.
+        let (fill, stroke) = match (set, track.is_some()) {
+            (_, true) => ("#dddddd", "#999999"),
+            (true, false) => ("#bbbbbb", "none"),
+            (false, false) => ("#bbbbbb", "#555555"),
+        };
+        for o in outlines {
+            match o {
+                Outline::Circle(c, r) => panel.circle(&mut svg, *c, *r, fill, stroke),
+                Outline::Polygon(p) => panel.polygon(&mut svg, p, fill, stroke),
+            }
+        }
+        if let Some(t) = track {
+            panel.polyline(&mut svg, t.iter().copied(), "#999999", 1.0, true);
+        }
     }
+    let _ = writeln!(svg, "</g>");
     // Snapshots: platform outline + heading, arm links, manipulability ellipse.
     let mut jxy = DMatrix::zeros(2, robot.n_eta());
     for (k, &i) in snaps.iter().enumerate() {

@@ -255,7 +255,7 @@ fn self_collision_pair_rate_matches_finite_differences() {
     geo.self_pairs = vec![(Body::Link(7), Body::Platform), (Body::Link(6), Body::Link(1))];
     let robot = base.with_collision(geo).unwrap();
     let mut world = CollisionWorld::new(&robot, vec![]).unwrap();
-    assert_eq!(world.reports().len(), 2);
+    assert_eq!(world.n_pairs(), 2);
     let mut rng = Rng::new(55);
     let mut kin = Kinematics::new(&robot);
     for _ in 0..20 {
@@ -362,14 +362,15 @@ fn half_space_and_polyhedron_distances() {
 }
 
 #[test]
-fn broad_phase_bounds_far_pairs_and_keeps_near_ones_exact() {
+fn the_reports_are_the_exact_pairs_within_the_cutoff() {
     // Random obstacle fields (every shape kind, a moving one, a wall) around
-    // random configurations: with a cutoff, each pair is either the exact
-    // report (distance, normal, row) of a world without cutoff, or a lower
-    // bound above the cutoff with a zero row; rows are zero beyond it.
+    // random configurations: with a cutoff, the reports are exactly those
+    // of a world without cutoff (distance, normal, row, offset) whose
+    // distance is at most the cutoff, in the same order; the minimum
+    // distance is exact below the cutoff and a lower bound above it.
     let cutoff = 0.3;
     let mut rng = Rng::new(57);
-    let (mut skipped, mut exact_near, mut exact_far) = (0, 0, 0);
+    let (mut near, mut far) = (0, 0);
     for file in ["frankie.toml", "omni_panda.toml", "pmm2r.toml"] {
         let robot = boxed(robot_file(file));
         for _ in 0..10 {
@@ -415,24 +416,17 @@ fn broad_phase_bounds_far_pairs_and_keeps_near_ones_exact() {
             place_at(&mut broad, &obstacles, 0.7);
             exact.update(&kin).unwrap();
             broad.update(&kin).unwrap();
-            for (e, b) in exact.reports().iter().zip(broad.reports()) {
-                assert!(e.exact);
-                if !b.exact {
-                    skipped += 1;
-                    assert!(b.distance > cutoff && b.distance <= e.distance + 1e-12);
-                    assert!(b.row.iter().all(|v| *v == 0.0));
-                    continue;
-                }
+            assert_eq!(exact.reports().len(), exact.n_pairs());
+            let within: Vec<_> = exact.reports().iter().filter(|r| r.distance <= cutoff).collect();
+            far += exact.reports().len() - within.len();
+            near += within.len();
+            assert_eq!(within.len(), broad.reports().len());
+            for (e, b) in within.iter().zip(broad.reports()) {
+                assert_eq!((b.robot_body, b.target, b.element), (e.robot_body, e.target, e.element));
                 assert_eq!(b.distance, e.distance);
                 assert_eq!(b.normal, e.normal);
                 assert_eq!(b.offset, e.offset);
-                if b.distance <= cutoff {
-                    exact_near += 1;
-                    assert_eq!(b.row, e.row);
-                } else {
-                    exact_far += 1;
-                    assert!(b.row.iter().all(|v| *v == 0.0));
-                }
+                assert_eq!(b.row, e.row);
             }
             let (de, db) = (exact.min_distance().unwrap(), broad.min_distance().unwrap());
             assert!(db <= de + 1e-12);
@@ -441,10 +435,7 @@ fn broad_phase_bounds_far_pairs_and_keeps_near_ones_exact() {
             }
         }
     }
-    assert!(
-        skipped > 100 && exact_near > 10 && exact_far > 10,
-        "{skipped} {exact_near} {exact_far}"
-    );
+    assert!(far > 100 && near > 10, "{far} {near}");
     let mut w = CollisionWorld::new(&robot_file("pmm2r.toml"), vec![]).unwrap();
     assert!(w.set_cutoff(-0.1).is_err() && w.set_cutoff(f64::NAN).is_err());
 }

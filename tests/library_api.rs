@@ -143,7 +143,7 @@ fn obstacles_added_moved_and_removed_during_a_run_are_followed_with_a_fixed_patt
         .unwrap();
     assert_eq!(qp.world().n_obstacles(), 0);
     let n_rows = qp.n_inequalities();
-    let self_pairs = qp.world().reports().len();
+    let self_pairs = qp.world().n_pairs();
     let dt = s.simulation.dt;
     let mut q = s.q0.clone();
     let mut next = q.clone();
@@ -188,7 +188,7 @@ fn obstacles_added_moved_and_removed_during_a_run_are_followed_with_a_fixed_patt
         assert_eq!(qp.n_inequalities(), n_rows, "the row pattern is fixed (step {k})");
         assert!(matches!(status, ControlStatus::Solved), "step {k}: {status}");
         if seen {
-            assert_eq!(qp.world().reports().len(), self_pairs + qp.world().bodies().len());
+            assert_eq!(qp.world().n_pairs(), self_pairs + qp.world().bodies().len());
             let d = independent_distance(robot, &q, &ball);
             let mine = qp
                 .world()
@@ -197,11 +197,20 @@ fn obstacles_added_moved_and_removed_during_a_run_are_followed_with_a_fixed_patt
                 .filter(|r| matches!(r.target, tandem::collision::PairTarget::Obstacle(_)))
                 .map(|r| r.distance)
                 .fold(f64::INFINITY, f64::min);
-            // Exact below the broad-phase cutoff, a lower bound above it.
-            if d < tandem::control::EXACT_DISTANCE_REACH {
+            // The reports hold the pairs within the broad-phase cutoff,
+            // exactly; the minimum distance is exact below the cutoff and a
+            // lower bound above it.
+            let cutoff = qp.world().cutoff();
+            assert!(cutoff >= tandem::control::EXACT_DISTANCE_REACH);
+            if d <= cutoff {
                 assert!((d - mine).abs() <= 1e-12, "step {k}: {mine} vs {d}");
+                assert!((qp.world().min_distance().unwrap() - d).abs() <= 1e-12);
             } else {
-                assert!(mine <= d + 1e-12, "step {k}: {mine} vs {d}");
+                assert!(mine == f64::INFINITY, "step {k}: a report at {mine} beyond the cutoff");
+                assert!(
+                    qp.world().min_distance().unwrap() <= d + 1e-12,
+                    "step {k}: {mine} vs {d}"
+                );
             }
             // From the first cycle at or beyond d_s on, the dampers keep the
             // distance there (a ball that appears closer is left first).
@@ -214,7 +223,8 @@ fn obstacles_added_moved_and_removed_during_a_run_are_followed_with_a_fixed_patt
                 assert!(qp.active_dampers() > 0, "step {k}: d = {d} < d_i and no active row");
             }
         } else {
-            assert_eq!(qp.world().reports().len(), self_pairs);
+            assert_eq!(qp.world().n_pairs(), self_pairs);
+            assert!(qp.world().reports().len() <= self_pairs);
             assert_eq!(qp.world().n_obstacles(), 0);
         }
         s.robot.integrate(&q, &u, dt, &mut next).unwrap();

@@ -984,7 +984,7 @@ fn capped_obstacle_rows_take_the_closest_pairs() {
     let mut b = tandem::benchmark::cycle_bench(&robot, 10, 16, 5, tandem::benchmark::StateSet::Saturated).unwrap();
     // 18 box rows and 8 obstacle rows, whatever the number of pairs.
     assert_eq!(b.qp.n_inequalities(), 18 + 8);
-    assert!(b.qp.tracking().world().reports().len() > 8);
+    assert!(b.qp.tracking().world().n_pairs() > 8);
     for (q, target) in b.states.clone().into_iter().zip(b.targets.clone()) {
         b.qp.control(&q, &target).unwrap();
         let (g, h) = b.qp.inequalities();

@@ -478,7 +478,12 @@ impl Scenario {
         let world = if self.obstacles.is_empty() && self.robot.collision().self_pairs.is_empty() {
             None
         } else {
-            Some(CollisionWorld::new(&self.robot, self.obstacles.clone())?)
+            // Only the minimum distance is logged: exact at any distance by
+            // a best-first search of the obstacle tree, no reports.
+            let mut w = CollisionWorld::new(&self.robot, self.obstacles.clone())?;
+            w.set_cutoff(0.0)?;
+            w.set_exact_min_distance(true);
+            Some(w)
         };
         Ok(Monitor::new(&self.robot, self.task.clone(), world))
     }

@@ -33,34 +33,10 @@ impl QpController {
         self.active_dampers = 0;
         let so = robot.steering_offset();
         let ds = robot.platform().steerability();
-        // The pairs of the k obstacle rows: all of them in report order when
-        // there are at most k, else the k closest, nearest first (insertion
-        // into a buffer of k: no allocation whatever the world's size).
-        let reports = self.tr.world.reports();
-        let k = self.pair_order.len();
-        self.pairs_filled = reports.len().min(k);
-        if reports.len() <= k {
-            for (i, slot) in self.pair_order.iter_mut().enumerate().take(reports.len()) {
-                *slot = i;
-            }
-        } else if k > 0 {
-            let mut filled = 0;
-            for (i, rep) in reports.iter().enumerate() {
-                let d = rep.distance;
-                if filled == k
-                    && d.partial_cmp(&reports[self.pair_order[k - 1]].distance) != Some(std::cmp::Ordering::Less)
-                {
-                    continue;
-                }
-                let mut j = filled.min(k - 1);
-                while j > 0 && d < reports[self.pair_order[j - 1]].distance {
-                    self.pair_order[j] = self.pair_order[j - 1];
-                    j -= 1;
-                }
-                self.pair_order[j] = i;
-                filled = (filled + 1).min(k);
-            }
-        }
+        // The pairs of the k obstacle rows: the world's reports (the pairs
+        // within its cutoff) in order when there are at most k, else the k
+        // closest, nearest first (no allocation whatever the world's size).
+        self.pairs_filled = self.tr.world.closest_pairs(&mut self.pair_order);
         for (r, row) in self.rows.iter().enumerate() {
             let g = &mut self.g[r * n_u..(r + 1) * n_u];
             match *row {
