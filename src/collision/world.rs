@@ -15,9 +15,9 @@ use crate::kinematics::{Body, Kinematics};
 use crate::math::Transform;
 use crate::model::{MobileManipulator, PlatformShape};
 
-/// Report buffers made in advance, at most (see [`CollisionWorld::reserve`]);
-/// beyond, a buffer is made the first time that many pairs are within the
-/// cutoff.
+/// Report buffers made in advance, at most (see [`CollisionWorld::reserve`]),
+/// and an eighth of the candidate capacity; beyond, a buffer is made the
+/// first time that many pairs are within the cutoff.
 const RESERVED_REPORTS: usize = 512;
 
 /// One obstacle of the world with its parry side.
@@ -106,6 +106,8 @@ pub struct CollisionWorld {
     /// Report buffers; the first `n_reports` are the last update's.
     reports: Vec<DistanceReport>,
     n_reports: usize,
+    /// The reports are the placeholders of the world as built.
+    placeholders: bool,
     min_distance: Option<f64>,
     stats: BroadPhaseStats,
     jp_a: Matrix3xX<f64>,
@@ -212,6 +214,7 @@ impl CollisionWorld {
             candidates: Vec::new(),
             reports: Vec::new(),
             n_reports: 0,
+            placeholders: false,
             min_distance: None,
             stats: BroadPhaseStats::default(),
             jp_a: Matrix3xX::zeros(n_eta),
@@ -221,14 +224,14 @@ impl CollisionWorld {
             world.add(o)?;
         }
         world.reserve();
-        world.placeholders();
+        world.set_placeholders();
         Ok(world)
     }
 
     /// Before the first update, [`CollisionWorld::reports`] holds one
     /// placeholder per pair (what the world has to watch, nothing computed
     /// yet: distance [`MAX_QUERY_DISTANCE`], zero row), in report order.
-    fn placeholders(&mut self) {
+    fn set_placeholders(&mut self) {
         let n = self.n_pairs();
         let nb = self.bodies.len();
         let mut keys = Vec::with_capacity(n);
@@ -240,12 +243,16 @@ impl CollisionWorld {
         }
         for (k, (robot_body, target, element)) in keys.into_iter().enumerate() {
             if k == self.reports.len() {
-                self.reports.push(blank_report(self.n_eta));
+                // Beyond the reserved buffers a placeholder has an empty row
+                // (no allocation per pair of a large world); a buffer gets
+                // its row when an update first uses it.
+                self.reports.push(blank_report(0));
             }
             let r = &mut self.reports[k];
             (r.robot_body, r.target, r.element) = (robot_body, target, element);
         }
         self.n_reports = n;
+        self.placeholders = true;
     }
 
     /// Sizes the per-update buffers for the pairs the world has (up to
@@ -257,7 +264,9 @@ impl CollisionWorld {
         while self.reports.len() < want {
             self.reports.push(blank_report(self.n_eta));
         }
-        self.candidates.reserve(want.saturating_sub(self.candidates.len()));
+        let candidates = self.n_pairs().min(8 * RESERVED_REPORTS);
+        self.candidates
+            .reserve(candidates.saturating_sub(self.candidates.len()));
         self.dirty
             .reserve((self.order.len() + 1).saturating_sub(self.dirty.len()));
     }
@@ -503,6 +512,7 @@ impl CollisionWorld {
         e.geometry = geometry;
         e.local_box = Aabb::new_invalid();
         self.attach(slot);
+        self.reserve();
         Ok(())
     }
 
@@ -540,6 +550,7 @@ impl CollisionWorld {
             }
             (false, false) => {}
         }
+        self.reserve();
     }
 
     /// The obstacle of a handle.
@@ -593,8 +604,9 @@ impl CollisionWorld {
     /// infinite cutoff), the self-collision pairs first, then the pairs of
     /// each obstacle in order, element by element, body by body. Before the
     /// first update: a placeholder for every pair of the world as built by
-    /// [`CollisionWorld::new`] (distance [`MAX_QUERY_DISTANCE`], zero row),
-    /// so that its length is then [`CollisionWorld::n_pairs`].
+    /// [`CollisionWorld::new`] (distance [`MAX_QUERY_DISTANCE`]; a zero row,
+    /// or an empty one beyond the first 512 placeholders), so that its
+    /// length is then [`CollisionWorld::n_pairs`].
     pub fn reports(&self) -> &[DistanceReport] {
         &self.reports[..self.n_reports]
     }
@@ -845,6 +857,9 @@ impl CollisionWorld {
         }
         let rep = &mut self.reports[self.n_reports];
         self.n_reports += 1;
+        if rep.row.len() != self.n_eta {
+            rep.row.resize(self.n_eta, 0.0);
+        }
         rep.robot_body = robot_body;
         rep.target = target;
         rep.element = element;
@@ -895,11 +910,13 @@ impl CollisionWorld {
     pub fn update(&mut self, kin: &Kinematics) -> Result<()> {
         self.broad(kin);
         self.n_reports = 0;
-        if self.reports.len() > RESERVED_REPORTS.max(self.candidates.len() + self.self_pairs.len()) {
+        if std::mem::take(&mut self.placeholders) {
             // The placeholders of a large world are not kept as buffers.
-            self.reports
-                .truncate(RESERVED_REPORTS.max(self.candidates.len() + self.self_pairs.len()));
-            self.reports.shrink_to_fit();
+            let keep = RESERVED_REPORTS.max(self.candidates.len() + self.self_pairs.len());
+            if self.reports.len() > keep {
+                self.reports.truncate(keep);
+                self.reports.shrink_to_fit();
+            }
         }
         let reach = if self.cutoff < MAX_QUERY_DISTANCE {
             self.cutoff
