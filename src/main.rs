@@ -108,13 +108,30 @@ enum Command {
     /// the fractions of QP cycles that called Clarabel, that the working-set
     /// check solved and that had an active damper, heap allocations per cycle
     /// counted by the binary's global allocator).
+    ///
+    /// With several obstacle counts (`--obstacles 10,100,1000,10000`),
+    /// `--moving` or `--plot`, times instead the QP and pseudo-inverse cycles
+    /// of each world size interleaved in one process (the obstacles beyond
+    /// the first 10 spread at constant density away from the robot, see
+    /// `tandem::benchmark`), with the world update and its broad phase
+    /// alone, and prints each size's medians and the ratios to the smallest.
     Bench {
         /// Robot file or built-in robot (default frankie).
         #[arg(default_value = "frankie")]
         robot: String,
-        /// Number of seeded spherical obstacles.
-        #[arg(long, default_value_t = 10)]
-        obstacles: usize,
+        /// Number of seeded spherical obstacles; several, comma-separated,
+        /// for the scaling benchmark.
+        #[arg(long, value_delimiter = ',', default_value = "10")]
+        obstacles: Vec<usize>,
+        /// Scaling benchmark: also time these obstacle counts with every
+        /// obstacle moved before each cycle (a `set_pose` and a
+        /// `set_velocity` per obstacle, inside the timed cycle).
+        #[arg(long, value_delimiter = ',')]
+        moving: Vec<usize>,
+        /// Scaling benchmark: write an SVG plot of the cycle medians against
+        /// the obstacle count to this file.
+        #[arg(long)]
+        plot: Option<std::path::PathBuf>,
         /// Number of control cycles per controller.
         #[arg(long, default_value_t = 2000)]
         cycles: usize,
@@ -213,8 +230,16 @@ fn main() -> ExitCode {
             states,
             robot,
             obstacles,
+            moving,
+            plot,
             cycles,
-        }) => bench(&robot, obstacles, cycles, states),
+        }) => {
+            if obstacles.len() == 1 && moving.is_empty() && plot.is_none() {
+                bench(&robot, obstacles[0], cycles, states)
+            } else {
+                bench_scaling(&robot, &obstacles, &moving, cycles, states, plot.as_deref())
+            }
+        }
         Some(Command::Stress {
             robot,
             runs,
@@ -473,26 +498,207 @@ fn stats(mut v: Vec<f64>) -> serde_json::Value {
     json!({ "median": percentile(&mut v, 0.5), "p99": percentile(&mut v, 0.99), "max": percentile(&mut v, 1.0) })
 }
 
+/// Sizes that the timing buffers and the seeded world are allocated for.
+fn check_bench_sizes(obstacles: &[usize], cycles: usize) -> Result<(), Box<dyn std::error::Error>> {
+    const MAX_CYCLES: usize = 10_000_000;
+    const MAX_OBSTACLES: usize = 100_000;
+    if cycles > MAX_CYCLES {
+        return Err(format!("--cycles must be at most {MAX_CYCLES}, got {cycles}").into());
+    }
+    if let Some(n) = obstacles.iter().find(|n| **n > MAX_OBSTACLES) {
+        return Err(format!("--obstacles must be at most {MAX_OBSTACLES}, got {n}").into());
+    }
+    Ok(())
+}
+
+fn state_set(states: StatesArg) -> tandem::benchmark::StateSet {
+    use tandem::benchmark::StateSet;
+    match states {
+        StatesArg::Tracking => StateSet::Tracking,
+        StatesArg::Saturated => StateSet::Saturated,
+        StatesArg::Loop => StateSet::Loop,
+    }
+}
+
+/// One world of the scaling benchmark and its timings.
+struct ScalingVariant {
+    n: usize,
+    moving: bool,
+    b: tandem::benchmark::CycleBench,
+    kin: Kinematics,
+    qp: Vec<f64>,
+    pinv: Vec<f64>,
+    update: Vec<f64>,
+    broad: Vec<f64>,
+    exact_queries: Vec<f64>,
+    reports: Vec<f64>,
+    nodes: Vec<f64>,
+    allocations: [usize; 2],
+}
+
+/// `tandem bench` with several obstacle counts, `--moving` or `--plot`.
+fn bench_scaling(
+    robot: &str,
+    sizes: &[usize],
+    moving: &[usize],
+    cycles: usize,
+    states: StatesArg,
+    plot: Option<&std::path::Path>,
+) -> Result<(), Box<dyn std::error::Error>> {
+    use tandem::benchmark::{LOOP_PERIOD, MOTION_RADIUS, StateSet, move_world};
+    use tandem::control::Controller;
+    if cycles == 0 {
+        return Err("--cycles must be at least 1".into());
+    }
+    let all: Vec<usize> = sizes.iter().chain(moving).copied().collect();
+    check_bench_sizes(&all, cycles)?;
+    let set = state_set(states);
+    let r = load_robot(robot)?;
+    let n_states = if set == StateSet::Loop { 400 } else { 256 };
+    let mut variants = Vec::new();
+    for (n, is_moving) in sizes
+        .iter()
+        .map(|n| (*n, false))
+        .chain(moving.iter().map(|n| (*n, true)))
+    {
+        let b = tandem::benchmark::cycle_bench(&r, n, n_states, 42, set)?;
+        variants.push(ScalingVariant {
+            n,
+            moving: is_moving,
+            b,
+            kin: Kinematics::new(&r),
+            qp: Vec::with_capacity(cycles),
+            pinv: Vec::with_capacity(cycles),
+            update: Vec::with_capacity(cycles),
+            broad: Vec::with_capacity(cycles),
+            exact_queries: Vec::with_capacity(cycles),
+            reports: Vec::with_capacity(cycles),
+            nodes: Vec::with_capacity(cycles),
+            allocations: [0; 2],
+        });
+    }
+    // The motion of cycle k (see tandem::benchmark::CycleBench::move_obstacles).
+    let motion = |k: usize| {
+        let w = std::f64::consts::TAU;
+        let t = k as f64 * LOOP_PERIOD;
+        let (c, s) = ((w * t).cos(), (w * t).sin());
+        (
+            nalgebra::Vector3::new(MOTION_RADIUS * (c - 1.0), MOTION_RADIUS * s, 0.0),
+            nalgebra::Vector3::new(-MOTION_RADIUS * w * s, MOTION_RADIUS * w * c, 0.0),
+        )
+    };
+    // Warm-up (the trees' first build, the report buffers), then the timed
+    // cycles, every variant in turn within each cycle.
+    let warm = 16;
+    for k in 0..warm + cycles {
+        for v in &mut variants {
+            let i = k % v.b.states.len();
+            let (q, target) = (&v.b.states[i], v.b.targets[i]);
+            let (offset, velocity) = motion(k);
+            let timed = k >= warm;
+            for law in 0..2 {
+                let a0 = ALLOCATIONS.load(Ordering::Relaxed);
+                let t0 = std::time::Instant::now();
+                let c: &mut dyn Controller = if law == 0 { &mut v.b.qp } else { &mut v.b.pinv };
+                if v.moving {
+                    move_world(c.world_mut(), &v.b.obstacle_poses, offset, velocity)?;
+                }
+                std::hint::black_box(c.control(q, &target)?.u[0]);
+                let dt = t0.elapsed().as_secs_f64() * 1e6;
+                if timed {
+                    v.allocations[law] += ALLOCATIONS.load(Ordering::Relaxed) - a0;
+                    if law == 0 { &mut v.qp } else { &mut v.pinv }.push(dt);
+                }
+            }
+            if !timed {
+                continue;
+            }
+            let st = v.b.qp.world().stats();
+            v.exact_queries.push(st.exact_queries as f64);
+            v.reports.push(st.reports as f64);
+            v.nodes.push(st.nodes_tested as f64);
+            // The QP's world alone at the same state: the whole update, then
+            // the broad phase by itself.
+            v.kin.update(q)?;
+            let world = v.b.qp.world_mut();
+            let t0 = std::time::Instant::now();
+            world.update(&v.kin)?;
+            v.update.push(t0.elapsed().as_secs_f64() * 1e6);
+            let t0 = std::time::Instant::now();
+            std::hint::black_box(world.broad_phase(&v.kin));
+            v.broad.push(t0.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+    let median = |v: &mut Vec<f64>| tandem::sim::percentile(v, 0.5);
+    let base = variants.iter().filter(|v| !v.moving).min_by_key(|v| v.n).map(|v| {
+        (
+            v.n,
+            tandem::sim::percentile(&mut v.qp.clone(), 0.5),
+            tandem::sim::percentile(&mut v.pinv.clone(), 0.5),
+        )
+    });
+    let statics: Vec<(usize, f64)> = variants
+        .iter()
+        .filter(|v| !v.moving)
+        .map(|v| (v.n, tandem::sim::percentile(&mut v.qp.clone(), 0.5)))
+        .collect();
+    let mut rows = Vec::new();
+    let mut out = Vec::new();
+    for v in &mut variants {
+        let (qp, pinv) = (median(&mut v.qp), median(&mut v.pinv));
+        let same_static = statics.iter().find(|(n, _)| *n == v.n).map(|(_, m)| *m);
+        let row = tandem::benchmark::ScalingRow {
+            obstacles: v.n,
+            moving: v.moving,
+            qp_us: qp,
+            pinv_us: pinv,
+            update_us: median(&mut v.update),
+            broad_phase_us: median(&mut v.broad),
+        };
+        out.push(json!({
+            "obstacles": v.n,
+            "moving": v.moving,
+            "qp_cycle_us": stats(v.qp.clone()),
+            "pinv_cycle_us": stats(v.pinv.clone()),
+            "world_update_us": stats(v.update.clone()),
+            "broad_phase_us": stats(v.broad.clone()),
+            "exact_queries_median": median(&mut v.exact_queries),
+            "reports_median": median(&mut v.reports),
+            "nodes_tested_median": median(&mut v.nodes),
+            "tree_rebuilds": v.b.qp.world().stats().rebuilds,
+            "qp_over_smallest_static": base.map(|(_, q, _)| qp / q),
+            "pinv_over_smallest_static": base.map(|(_, _, p)| pinv / p),
+            "qp_over_static_same_count": if v.moving { same_static.map(|m| qp / m) } else { None },
+            "allocations_per_cycle": {
+                "qp": v.allocations[0] as f64 / cycles as f64,
+                "pinv": v.allocations[1] as f64 / cycles as f64,
+            },
+        }));
+        rows.push(row);
+    }
+    if let Some(path) = plot {
+        std::fs::write(path, tandem::benchmark::scaling_svg(r.name(), &rows))
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    let result = json!({
+        "robot": r.name(),
+        "states": set.name(),
+        "cycles": cycles,
+        "smallest_static": base.map(|(n, _, _)| n),
+        "sizes": out,
+    });
+    println!("{}", serde_json::to_string_pretty(&result)?);
+    Ok(())
+}
+
 fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Result<(), Box<dyn std::error::Error>> {
     use tandem::benchmark::StateSet;
     use tandem::control::Controller;
     if cycles == 0 {
         return Err("--cycles must be at least 1".into());
     }
-    // Sizes that the timing buffers and the seeded world are allocated for.
-    const MAX_CYCLES: usize = 10_000_000;
-    const MAX_OBSTACLES: usize = 1000;
-    if cycles > MAX_CYCLES {
-        return Err(format!("--cycles must be at most {MAX_CYCLES}, got {cycles}").into());
-    }
-    if obstacles > MAX_OBSTACLES {
-        return Err(format!("--obstacles must be at most {MAX_OBSTACLES}, got {obstacles}").into());
-    }
-    let set = match states {
-        StatesArg::Tracking => StateSet::Tracking,
-        StatesArg::Saturated => StateSet::Saturated,
-        StatesArg::Loop => StateSet::Loop,
-    };
+    check_bench_sizes(&[obstacles], cycles)?;
+    let set = state_set(states);
     let r = load_robot(robot)?;
     // The loop set: 4 s of a closed-loop run (2 s out, 2 s back).
     let n_states = if set == StateSet::Loop { 400 } else { 256 };
