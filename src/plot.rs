@@ -403,31 +403,52 @@ fn topview(scenario: &Scenario, rows: &[LogRow]) -> Result<String> {
     let near = |b: (f64, f64, f64, f64)| {
         b.1 >= px.0 - VIEW_REACH && b.0 <= px.1 + VIEW_REACH && b.3 >= py.0 - VIEW_REACH && b.2 <= py.1 + VIEW_REACH
     };
-    // Per obstacle: its footprints at t = 0, and for a moving one the path
-    // of its frame over the run.
+    // Static obstacles: their footprints, in view. Moving ones: a thin line
+    // along the path of their frame over the run, and their footprints at
+    // each snapshot time where they are then within MOVING_REACH of the
+    // platform or the EE, shaded as the robot snapshot of that time (a
+    // crowd of a hundred stays readable).
+    const MOVING_REACH: f64 = 1.2;
     let t_end = rows.last().map_or(0.0, |r| r.t);
-    type Drawn = (Vec<Outline>, Option<[(f64, f64); 2]>, bool);
-    let drawn: Vec<Drawn> = scenario
+    let moving = |o: &&crate::collision::Obstacle| o.velocity != Vector3::zeros();
+    let fixed: Vec<(Vec<Outline>, bool)> = scenario
         .obstacles
         .iter()
+        .filter(|o| !moving(o))
         .map(|o| {
-            let outlines: Vec<Outline> = obstacle_outlines(&o.shape, &o.pose)
+            let outlines = obstacle_outlines(&o.shape, &o.pose)
                 .into_iter()
                 .filter(|ol| near(ol.bounds()))
                 .collect();
-            let track = (o.velocity != Vector3::zeros()).then(|| {
-                let (a, b) = (o.pose.translation.vector, o.pose_at(t_end).translation.vector);
-                [(a.x, a.y), (b.x, b.y)]
-            });
-            (outlines, track, o.shape.is_set())
+            (outlines, o.shape.is_set())
         })
         .collect();
-    for (outlines, _, _) in &drawn {
-        for o in outlines {
-            let (x0, x1, y0, y1) = o.bounds();
-            xs.extend([x0, x1]);
-            ys.extend([y0, y1]);
+    let tracks: Vec<[(f64, f64); 2]> = scenario
+        .obstacles
+        .iter()
+        .filter(moving)
+        .map(|o| {
+            let (a, b) = (o.pose.translation.vector, o.pose_at(t_end).translation.vector);
+            [(a.x, a.y), (b.x, b.y)]
+        })
+        .collect();
+    let mut passing: Vec<(usize, Outline)> = vec![];
+    for &i in &snaps {
+        for o in scenario.obstacles.iter().filter(moving) {
+            for ol in obstacle_outlines(&o.shape, &o.pose_at(rows[i].t)) {
+                let (x0, x1, y0, y1) = ol.bounds();
+                let c = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+                let d = |p: (f64, f64)| ((p.0 - c.0).powi(2) + (p.1 - c.1).powi(2)).sqrt();
+                if d(base[i]).min(d(ee[i])) < MOVING_REACH {
+                    passing.push((i, ol));
+                }
+            }
         }
+    }
+    for o in fixed.iter().flat_map(|(o, _)| o).chain(passing.iter().map(|(_, o)| o)) {
+        let (x0, x1, y0, y1) = o.bounds();
+        xs.extend([x0, x1]);
+        ys.extend([y0, y1]);
     }
     let (mut xr, mut yr) = (range(xs.into_iter()), range(ys.into_iter()));
     let margin = 0.4;
@@ -459,24 +480,24 @@ fn topview(scenario: &Scenario, rows: &[LogRow]) -> Result<String> {
         "<clipPath id=\"view\"><rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\"/></clipPath><g clip-path=\"url(#view)\">",
         panel.x0, panel.y0, panel.w, panel.h
     );
-    for (outlines, track, set) in &drawn {
+    for t in &tracks {
+        panel.polyline(&mut svg, t.iter().copied(), "#d4d4d4", 0.8, false);
+    }
+    let draw = |svg: &mut String, o: &Outline, fill: &str, stroke: &str| match o {
+        Outline::Circle(c, r) => panel.circle(svg, *c, *r, fill, stroke),
+        Outline::Polygon(p) => panel.polygon(svg, p, fill, stroke),
+    };
+    for (outlines, set) in &fixed {
         // The elements of a set are drawn without outline strokes, so that
-        // hundreds of them stay readable as a shaded region; a moving
-        // obstacle is lighter, with its path dashed.
-        let (fill, stroke) = match (set, track.is_some()) {
-            (_, true) => ("#dddddd", "#999999"),
-            (true, false) => ("#bbbbbb", "none"),
-            (false, false) => ("#bbbbbb", "#555555"),
-        };
+        // thousands of them read as a shaded region.
+        let stroke = if *set { "none" } else { "#555555" };
         for o in outlines {
-            match o {
-                Outline::Circle(c, r) => panel.circle(&mut svg, *c, *r, fill, stroke),
-                Outline::Polygon(p) => panel.polygon(&mut svg, p, fill, stroke),
-            }
+            draw(&mut svg, o, "#bbbbbb", stroke);
         }
-        if let Some(t) = track {
-            panel.polyline(&mut svg, t.iter().copied(), "#999999", 1.0, true);
-        }
+    }
+    for (i, o) in &passing {
+        let shade = 0.25 + 0.75 * (rows[*i].t / duration);
+        draw(&mut svg, o, "none", &format!("rgba(150,60,60,{shade:.2})"));
     }
     let _ = writeln!(svg, "</g>");
     // Snapshots: platform outline + heading, arm links, manipulability ellipse.

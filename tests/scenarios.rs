@@ -225,6 +225,33 @@ fn every_scenario_file_reproduces_the_outcome_its_header_states() {
                     s.name
                 );
             }
+            "s4_cluttered_room_qp" => {
+                has("3052 spheres");
+                has("0.0500");
+                assert_eq!(s.obstacles.len(), 1);
+                assert_eq!(s.obstacles[0].shape.n_elements(), 3052);
+                near("d_min", d_min, 0.0500, 1e-4);
+                assert!(d_min >= 0.05 - 1e-4, "{}: d_min {d_min} below d_s", s.name);
+                assert!(
+                    sum.tracking_error_final < 1e-5,
+                    "{}: {}",
+                    s.name,
+                    sum.tracking_error_final
+                );
+            }
+            "s5_crowd_qp" => {
+                has("112 walking people");
+                has("0.0654");
+                let moving = s.obstacles.iter().filter(|o| o.velocity != nalgebra::Vector3::zeros());
+                assert_eq!(moving.count(), 112);
+                near("d_min", d_min, 0.0654, 1e-3);
+                assert!(
+                    sum.tracking_error_final < 1e-4,
+                    "{}: {}",
+                    s.name,
+                    sum.tracking_error_final
+                );
+            }
             other => panic!("{other}: a shipped scenario without a stated outcome in this test"),
         }
         assert!(sum.nonholonomic_residual_max < 1e-3, "{}: slip", s.name);

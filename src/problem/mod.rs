@@ -381,7 +381,7 @@ impl Scenario {
             .obstacles
             .iter()
             .enumerate()
-            .map(|(i, o)| o.build(i))
+            .map(|(i, o)| o.build(i, dir))
             .collect::<Result<Vec<_>>>()?;
         let scenario = Scenario {
             name: file.name.clone().unwrap_or_else(|| default_name.to_string()),

@@ -1,6 +1,8 @@
 //! The scenario file's types other than the controller table (serde,
 //! unknown keys rejected) and the checks of their numbers.
 
+use std::path::Path;
+
 use nalgebra::{Rotation3, Vector3};
 use serde::Deserialize;
 
@@ -268,6 +270,14 @@ pub enum ShapeKind {
     Convex,
     /// Half-space `{nᵀx ≤ 0}` (`normal`, outward).
     HalfSpace,
+    /// A point cloud as spheres (`radius`, `points` or `points_file`,
+    /// optional `voxel` down-sampling).
+    Spheres,
+    /// An occupancy grid aligned with the obstacle frame: the cells of edge
+    /// `cell` that contain a point of `points` or `points_file`, as boxes.
+    Grid,
+    /// A triangle mesh (`points` as vertices, `triangles`).
+    Mesh,
 }
 
 /// `[[obstacles]]`.
@@ -284,8 +294,17 @@ pub struct ObstacleSpec {
     pub height: Option<f64>,
     /// Half extents, m.
     pub half_extents: Option<[f64; 3]>,
-    /// Hull points, m.
+    /// Hull points, sphere centres, grid points or mesh vertices, m.
     pub points: Option<Vec<[f64; 3]>>,
+    /// A text file of points (one `x y z` per line, relative to the
+    /// scenario file), instead of `points`.
+    pub points_file: Option<String>,
+    /// Voxel edge for down-sampling a point cloud, m.
+    pub voxel: Option<f64>,
+    /// Grid cell edge, m.
+    pub cell: Option<f64>,
+    /// Mesh triangles (vertex indices).
+    pub triangles: Option<Vec<[u32; 3]>>,
     /// Outward normal.
     pub normal: Option<[f64; 3]>,
     /// Position at t = 0, m.
@@ -361,8 +380,42 @@ fn need<T: Clone>(v: &Option<T>, what: &str, i: usize, shape: ShapeKind) -> Resu
     })
 }
 
+/// Reads a points file: one point per line, three numbers separated by
+/// white space or commas; blank lines and `#` comments are skipped.
+pub(crate) fn read_points(path: &Path) -> Result<Vec<[f64; 3]>> {
+    let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut points = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let bad = |message: String| Error::Parse {
+            path: path.to_path_buf(),
+            message: format!("line {}: {message}", n + 1),
+        };
+        let values: Vec<f64> = line
+            .split(|c: char| c == ',' || c.is_whitespace())
+            .filter(|w| !w.is_empty())
+            .map(|w| w.parse::<f64>().map_err(|e| bad(format!("'{w}': {e}"))))
+            .collect::<Result<_>>()?;
+        let p: [f64; 3] = values
+            .try_into()
+            .map_err(|v: Vec<f64>| bad(format!("expected 3 numbers, got {}", v.len())))?;
+        points.push(p);
+    }
+    Ok(points)
+}
+
+/// Largest number of points a scenario obstacle may hold (inline or from
+/// its file), before down-sampling.
+pub const MAX_OBSTACLE_POINTS: usize = 1_000_000;
+
 impl ObstacleSpec {
-    pub(crate) fn build(&self, i: usize) -> Result<Obstacle> {
+    pub(crate) fn build(&self, i: usize, dir: &Path) -> Result<Obstacle> {
         let unused = |what: &str, present: bool| {
             if present {
                 Err(Error::param(
@@ -380,12 +433,19 @@ impl ObstacleSpec {
             ShapeKind::Capsule | ShapeKind::Cylinder => &["radius", "height"],
             ShapeKind::Convex => &["points"],
             ShapeKind::HalfSpace => &["normal"],
+            ShapeKind::Spheres => &["radius", "points", "points_file", "voxel"],
+            ShapeKind::Grid => &["cell", "points", "points_file"],
+            ShapeKind::Mesh => &["points", "points_file", "triangles"],
         };
         for (key, present) in [
             ("radius", self.radius.is_some()),
             ("height", self.height.is_some()),
             ("half_extents", self.half_extents.is_some()),
             ("points", self.points.is_some()),
+            ("points_file", self.points_file.is_some()),
+            ("voxel", self.voxel.is_some()),
+            ("cell", self.cell.is_some()),
+            ("triangles", self.triangles.is_some()),
             ("normal", self.normal.is_some()),
         ] {
             if !keys.contains(&key) {
@@ -401,16 +461,46 @@ impl ObstacleSpec {
         };
         size("radius", self.radius)?;
         size("height", self.height)?;
+        size("voxel", self.voxel)?;
+        size("cell", self.cell)?;
         if let Some(h) = &self.half_extents {
             for (k, v) in h.iter().enumerate() {
                 positive(&f(&format!("half_extents[{k}]")), *v, Some(MAX_OBSTACLE_SIZE))?;
             }
         }
-        if let Some(points) = &self.points {
+        // The points of a set come inline or from a file, not both.
+        let from_file = match (&self.points, &self.points_file) {
+            (Some(_), Some(_)) => {
+                return Err(Error::param(
+                    f("points_file"),
+                    "give either points or points_file, not both",
+                ));
+            }
+            (None, Some(file)) => Some(read_points(&dir.join(file)).map_err(|e| match e {
+                Error::Io { path, source } => {
+                    Error::param(f("points_file"), format!("cannot read {}: {source}", path.display()))
+                }
+                e => e,
+            })?),
+            _ => None,
+        };
+        let points = from_file.as_ref().or(self.points.as_ref());
+        if let Some(points) = points {
+            if points.len() > MAX_OBSTACLE_POINTS {
+                return Err(Error::param(
+                    f("points"),
+                    format!("at most {MAX_OBSTACLE_POINTS} points, got {}", points.len()),
+                ));
+            }
             for (k, p) in points.iter().enumerate() {
                 length_all(&f(&format!("points[{k}]")), p)?;
             }
         }
+        let need_points = || -> Result<Vec<[f64; 3]>> {
+            points
+                .cloned()
+                .ok_or_else(|| Error::param(f("points"), format!("points or points_file required for shape {s:?}")))
+        };
         if let Some(n) = &self.normal {
             finite_all(&f("normal"), n)?;
         }
@@ -437,6 +527,28 @@ impl ObstacleSpec {
             },
             ShapeKind::HalfSpace => ObstacleShape::HalfSpace {
                 normal: need(&self.normal, "normal", i, s)?,
+            },
+            ShapeKind::Spheres => {
+                ObstacleShape::point_cloud(&need_points()?, need(&self.radius, "radius", i, s)?, self.voxel)?
+            }
+            ShapeKind::Grid => {
+                // One box per cell of the frame-aligned grid that holds a
+                // point: the voxel keys of the points, at the cell centres.
+                let cell = need(&self.cell, "cell", i, s)?;
+                let mut keys: Vec<[i64; 3]> = need_points()?
+                    .iter()
+                    .map(|p| p.map(|v| (v / cell).floor() as i64))
+                    .collect();
+                keys.sort_unstable();
+                keys.dedup();
+                ObstacleShape::Boxes {
+                    half_extents: [0.5 * cell; 3],
+                    centres: keys.iter().map(|k| k.map(|c| (c as f64 + 0.5) * cell)).collect(),
+                }
+            }
+            ShapeKind::Mesh => ObstacleShape::TriangleMesh {
+                vertices: need_points()?,
+                triangles: need(&self.triangles, "triangles", i, s)?,
             },
         };
         let mut o = Obstacle::new(
