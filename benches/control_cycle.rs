@@ -4,7 +4,11 @@
 //! pmm2r and frankie with 0, 5, 10 and 20 obstacles, on the tracking state
 //! set; Frankie with 10 obstacles also on the saturated and loop sets (see
 //! `tandem::benchmark`; the loop set's states are replayed in order with
-//! their times). Run with `cargo bench --bench control_cycle`.
+//! their times). The broad-phase group: Frankie's QP cycle, its world's
+//! update and the broad phase alone with 10, 100, 1000 and 10 000
+//! obstacles (the obstacles beyond the first 10 spread away from the
+//! robot at constant density), and the QP cycle with 100 obstacles moved
+//! before every cycle. Run with `cargo bench --bench control_cycle`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
@@ -60,9 +64,50 @@ fn control_cycle(c: &mut Criterion) {
     }
 }
 
+fn broad_phase(c: &mut Criterion) {
+    let r = robot("frankie");
+    for n in [10usize, 100, 1000, 10_000] {
+        let mut b = cycle_bench(&r, n, 64, 42, StateSet::Tracking).unwrap();
+        let mut kin = tandem::Kinematics::new(&r);
+        let mut k = 0;
+        c.bench_function(&format!("frankie/broad_phase/qp/{n}_obstacles"), |bench| {
+            bench.iter(|| {
+                k = (k + 1) % b.states.len();
+                black_box(b.qp.control(black_box(&b.states[k]), &b.targets[k]).unwrap().u[0])
+            })
+        });
+        c.bench_function(&format!("frankie/broad_phase/world_update/{n}_obstacles"), |bench| {
+            bench.iter(|| {
+                k = (k + 1) % b.states.len();
+                kin.update(&b.states[k]).unwrap();
+                b.qp.world_mut().update(black_box(&kin)).unwrap();
+            })
+        });
+        c.bench_function(&format!("frankie/broad_phase/broad_only/{n}_obstacles"), |bench| {
+            bench.iter(|| {
+                k = (k + 1) % b.states.len();
+                kin.update(&b.states[k]).unwrap();
+                black_box(b.qp.world_mut().broad_phase(black_box(&kin)))
+            })
+        });
+        if n == 100 {
+            let mut cycle = 0;
+            c.bench_function("frankie/broad_phase/qp_moving/100_obstacles", |bench| {
+                bench.iter(|| {
+                    cycle += 1;
+                    k = (k + 1) % b.states.len();
+                    let (offset, velocity) = tandem::benchmark::motion(cycle);
+                    tandem::benchmark::move_world(b.qp.world_mut(), &b.obstacle_poses, offset, velocity).unwrap();
+                    black_box(b.qp.control(black_box(&b.states[k]), &b.targets[k]).unwrap().u[0])
+                })
+            });
+        }
+    }
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(30).measurement_time(std::time::Duration::from_secs(2));
-    targets = control_cycle
+    targets = control_cycle, broad_phase
 }
 criterion_main!(benches);

@@ -176,11 +176,7 @@ impl CycleBench {
     /// the matching velocity. What a perception stack does every cycle for
     /// a moving crowd: one `set_pose` and one `set_velocity` per handle.
     pub fn move_obstacles(&mut self, k: usize) -> Result<()> {
-        let w = std::f64::consts::TAU;
-        let t = k as f64 * LOOP_PERIOD;
-        let (c, s) = ((w * t).cos(), (w * t).sin());
-        let offset = Vector3::new(MOTION_RADIUS * (c - 1.0), MOTION_RADIUS * s, 0.0);
-        let velocity = Vector3::new(-MOTION_RADIUS * w * s, MOTION_RADIUS * w * c, 0.0);
+        let (offset, velocity) = motion(k);
         for world in [
             crate::control::Controller::world_mut(&mut self.pinv),
             crate::control::Controller::world_mut(&mut self.qp),
@@ -190,6 +186,18 @@ impl CycleBench {
         }
         Ok(())
     }
+}
+
+/// The displacement from its placed pose and the velocity of every
+/// obstacle at cycle k of [`CycleBench::move_obstacles`].
+pub fn motion(k: usize) -> (Vector3<f64>, Vector3<f64>) {
+    let w = std::f64::consts::TAU;
+    let t = k as f64 * LOOP_PERIOD;
+    let (c, s) = ((w * t).cos(), (w * t).sin());
+    (
+        Vector3::new(MOTION_RADIUS * (c - 1.0), MOTION_RADIUS * s, 0.0),
+        Vector3::new(-MOTION_RADIUS * w * s, MOTION_RADIUS * w * c, 0.0),
+    )
 }
 
 /// Sets every obstacle of a world (in order) to its placed pose translated

@@ -545,7 +545,7 @@ fn bench_scaling(
     states: StatesArg,
     plot: Option<&std::path::Path>,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    use tandem::benchmark::{LOOP_PERIOD, MOTION_RADIUS, StateSet, move_world};
+    use tandem::benchmark::{StateSet, motion, move_world};
     use tandem::control::Controller;
     if cycles == 0 {
         return Err("--cycles must be at least 1".into());
@@ -577,16 +577,6 @@ fn bench_scaling(
             allocations: [0; 2],
         });
     }
-    // The motion of cycle k (see tandem::benchmark::CycleBench::move_obstacles).
-    let motion = |k: usize| {
-        let w = std::f64::consts::TAU;
-        let t = k as f64 * LOOP_PERIOD;
-        let (c, s) = ((w * t).cos(), (w * t).sin());
-        (
-            nalgebra::Vector3::new(MOTION_RADIUS * (c - 1.0), MOTION_RADIUS * s, 0.0),
-            nalgebra::Vector3::new(-MOTION_RADIUS * w * s, MOTION_RADIUS * w * c, 0.0),
-        )
-    };
     // Warm-up (the trees' first build, the report buffers), then the timed
     // cycles, every variant in turn within each cycle.
     let warm = 16;

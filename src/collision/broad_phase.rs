@@ -24,7 +24,7 @@
 use parry3d_f64::bounding_volume::Aabb;
 use parry3d_f64::partitioning::{Bvh, BvhBuildStrategy, BvhWorkspace, TraversalAction};
 
-use super::geometry::{gap, overlaps};
+use super::geometry::{gap_squared, overlaps};
 
 /// Edge of the query box the tree quality is measured for (m): a robot body
 /// inflated by a typical cutoff.
@@ -187,6 +187,7 @@ impl Tree {
         tested: &mut usize,
         mut leaf: impl FnMut(u32),
     ) {
+        let mut lower_squared = f64::INFINITY;
         self.bvh.traverse(|node| {
             *tested += 1;
             let b = node.aabb();
@@ -196,10 +197,11 @@ impl Tree {
                 }
                 TraversalAction::Continue
             } else {
-                *lower = lower.min(gap(&b, tight));
+                lower_squared = lower_squared.min(gap_squared(&b, tight));
                 TraversalAction::Prune
             }
         });
+        *lower = lower.min(lower_squared.sqrt());
     }
 
     /// The leaf of least cost below `best`: `node_cost` bounds the cost of

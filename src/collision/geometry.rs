@@ -35,8 +35,14 @@ pub(crate) fn pvec(p: &[f64; 3]) -> PVec {
 /// The Euclidean gap between two boxes (0 when they overlap): a lower bound
 /// on the distance between any shapes they contain.
 pub(crate) fn gap(a: &Aabb, b: &Aabb) -> f64 {
+    gap_squared(a, b).sqrt()
+}
+
+/// The square of [`gap`] (no square root, for the tree traversal).
+#[inline]
+pub(crate) fn gap_squared(a: &Aabb, b: &Aabb) -> f64 {
     let d = (a.mins - b.maxs).max(b.mins - a.maxs).max(PVec::ZERO);
-    d.length()
+    d.length_squared()
 }
 
 /// Whether two boxes overlap (touching counts).
@@ -49,12 +55,14 @@ pub(crate) fn overlaps(a: &Aabb, b: &Aabb) -> bool {
 /// replacement writes them in one place.
 #[derive(Debug, Clone)]
 pub(crate) enum Geometry {
-    /// One shape: the parry core shape, its pose in the obstacle frame and
-    /// its margin (the obstacle is the core dilated by the margin).
+    /// One shape: the parry core shape, its pose in the obstacle frame, its
+    /// margin (the obstacle is the core dilated by the margin) and its
+    /// bounding sphere in the obstacle frame (margin included).
     Single {
         shape: SharedShape,
         offset: Pose,
         margin: f64,
+        sphere: (PVec, f64),
     },
     /// A half-space: no bounding box, checked against every body.
     HalfSpace { shape: SharedShape },
@@ -64,8 +72,9 @@ pub(crate) enum Geometry {
     Boxes,
     /// [`ObstacleShape::TriangleMesh`].
     Mesh,
-    /// [`ObstacleShape::ConvexHulls`]: one parry hull per element.
-    Hulls(Vec<SharedShape>),
+    /// [`ObstacleShape::ConvexHulls`]: one parry hull per element, with its
+    /// bounding sphere.
+    Hulls(Vec<(SharedShape, (PVec, f64))>),
 }
 
 fn hull(name: &str, what: &str, points: &[[f64; 3]]) -> Result<SharedShape> {
@@ -78,7 +87,15 @@ impl Geometry {
     /// Validates the obstacle and builds its parry shapes.
     pub(crate) fn build(obstacle: &Obstacle) -> Result<Geometry> {
         obstacle.validate()?;
-        let single = |shape: SharedShape, offset: Pose, margin: f64| Geometry::Single { shape, offset, margin };
+        let single = |shape: SharedShape, offset: Pose, margin: f64| {
+            let b = shape.compute_local_bounding_sphere();
+            Geometry::Single {
+                sphere: (offset.transform_point(b.center()), b.radius() + margin),
+                shape,
+                offset,
+                margin,
+            }
+        };
         Ok(match &obstacle.shape {
             ObstacleShape::Ball { radius } => single(SharedShape::ball(*radius), Pose::IDENTITY, 0.0),
             ObstacleShape::Cuboid { half_extents: h } => {
@@ -114,7 +131,11 @@ impl Geometry {
                 hulls
                     .iter()
                     .enumerate()
-                    .map(|(k, h)| hull(&obstacle.name, &format!("hulls[{k}]"), h))
+                    .map(|(k, h)| {
+                        let s = hull(&obstacle.name, &format!("hulls[{k}]"), h)?;
+                        let b = s.compute_local_bounding_sphere();
+                        Ok((s, (b.center(), b.radius())))
+                    })
                     .collect::<Result<_>>()?,
             ),
         })
@@ -139,7 +160,12 @@ impl Geometry {
         f: impl FnOnce(&dyn Shape, &Pose, f64) -> R,
     ) -> R {
         match (self, data) {
-            (Geometry::Single { shape, offset, margin }, _) => f(shape.as_ref(), &(*pose * *offset), *margin),
+            (
+                Geometry::Single {
+                    shape, offset, margin, ..
+                },
+                _,
+            ) => f(shape.as_ref(), &(*pose * *offset), *margin),
             (Geometry::HalfSpace { shape }, _) => f(shape.as_ref(), pose, 0.0),
             (Geometry::Spheres, ObstacleShape::Spheres { radius, centres }) => f(
                 &Ball::new(*radius),
@@ -155,7 +181,7 @@ impl Geometry {
                 let [a, b, c] = triangles[i].map(|k| pvec(&vertices[k as usize]));
                 f(&Triangle::new(a, b, c), pose, 0.0)
             }
-            (Geometry::Hulls(h), _) => f(h[i].as_ref(), pose, 0.0),
+            (Geometry::Hulls(h), _) => f(h[i].0.as_ref(), pose, 0.0),
             _ => unreachable!("geometry built from another shape"),
         }
     }
@@ -172,8 +198,13 @@ impl Geometry {
             (Geometry::Mesh, ObstacleShape::TriangleMesh { vertices, triangles }) => {
                 Aabb::from_points(triangles[i].map(|k| pvec(&vertices[k as usize])))
             }
-            (Geometry::Hulls(h), _) => h[i].compute_local_aabb(),
-            (Geometry::Single { shape, offset, margin }, _) => shape.compute_aabb(offset).loosened(*margin),
+            (Geometry::Hulls(h), _) => h[i].0.compute_local_aabb(),
+            (
+                Geometry::Single {
+                    shape, offset, margin, ..
+                },
+                _,
+            ) => shape.compute_aabb(offset).loosened(*margin),
             (Geometry::HalfSpace { .. }, _) => unreachable!("a half-space has no box"),
             _ => unreachable!("geometry built from another shape"),
         };
@@ -184,10 +215,34 @@ impl Geometry {
     /// margin and padding included.
     pub(crate) fn single_aabb(&self, pose: &Pose) -> Aabb {
         match self {
-            Geometry::Single { shape, offset, margin } => {
-                shape.compute_aabb(&(*pose * *offset)).loosened(*margin + LEAF_PADDING)
-            }
+            Geometry::Single {
+                shape, offset, margin, ..
+            } => shape.compute_aabb(&(*pose * *offset)).loosened(*margin + LEAF_PADDING),
             _ => unreachable!("only for single shapes"),
         }
+    }
+
+    /// Element `i`'s bounding sphere at the obstacle pose (centre, radius,
+    /// margin included); `None` for a half-space.
+    #[inline]
+    pub(crate) fn sphere(&self, data: &ObstacleShape, pose: &Pose, i: usize) -> Option<(PVec, f64)> {
+        Some(match (self, data) {
+            (Geometry::Single { sphere, .. }, _) => (pose.transform_point(sphere.0), sphere.1),
+            (Geometry::HalfSpace { .. }, _) => return None,
+            (Geometry::Spheres, ObstacleShape::Spheres { radius, centres }) => {
+                (pose.transform_point(pvec(&centres[i])), *radius)
+            }
+            (Geometry::Boxes, ObstacleShape::Boxes { half_extents, centres }) => {
+                (pose.transform_point(pvec(&centres[i])), pvec(half_extents).length())
+            }
+            (Geometry::Mesh, ObstacleShape::TriangleMesh { vertices, triangles }) => {
+                let [a, b, c] = triangles[i].map(|k| pvec(&vertices[k as usize]));
+                let m = (a + b + c) / 3.0;
+                let r = (a - m).length().max((b - m).length()).max((c - m).length());
+                (pose.transform_point(m), r)
+            }
+            (Geometry::Hulls(h), _) => (pose.transform_point(h[i].1.0), h[i].1.1),
+            _ => unreachable!("geometry built from another shape"),
+        })
     }
 }

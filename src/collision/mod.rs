@@ -395,6 +395,8 @@ pub struct RobotShape {
     offset: Transform,
     /// The body is `shape` dilated by this radius (m).
     margin: f64,
+    /// Bounding sphere in the shape's frame (centre, radius with the margin).
+    sphere: (parry3d_f64::math::Vector, f64),
 }
 
 /// The result of one pair query (see the module docs for the conventions).

@@ -29,8 +29,11 @@ struct Entry {
     elements: Option<Tree>,
     /// Union of a set's element boxes, obstacle frame (invalid when empty).
     local_box: Aabb,
-    /// World pose of the obstacle frame at the last refresh.
+    /// World pose of the obstacle frame at the last refresh, and the
+    /// rotation it was converted from (a pose that only translates keeps
+    /// its converted rotation).
     pose: Pose,
+    rotation: nalgebra::Rotation3<f64>,
     /// The obstacle is a leaf of the obstacles' tree (not a half-space,
     /// not an empty set).
     in_tree: bool,
@@ -100,6 +103,7 @@ pub struct CollisionWorld {
     /// its candidates, and a lower bound on the distance of its pruned pairs.
     body_poses: Vec<Pose>,
     body_boxes: Vec<Aabb>,
+    body_spheres: Vec<(PVec, f64)>,
     body_best: Vec<f64>,
     body_lower: Vec<f64>,
     candidates: Vec<Candidate>,
@@ -146,6 +150,7 @@ impl CollisionWorld {
             bodies.push(RobotShape {
                 name: "platform".into(),
                 body: Body::Platform,
+                sphere: local_sphere(&shape, 0.0),
                 shape,
                 offset,
                 margin: 0.0,
@@ -174,6 +179,7 @@ impl CollisionWorld {
             bodies.push(RobotShape {
                 name: format!("link{i}"),
                 body: Body::Link(i),
+                sphere: local_sphere(&shape, margin),
                 shape,
                 offset: Transform::identity(),
                 margin,
@@ -209,6 +215,7 @@ impl CollisionWorld {
             n_elements: 0,
             body_poses: vec![Pose::IDENTITY; nb],
             body_boxes: vec![Aabb::new_invalid(); nb],
+            body_spheres: vec![(PVec::ZERO, 0.0); nb],
             body_best: vec![f64::INFINITY; nb],
             body_lower: vec![f64::INFINITY; nb],
             candidates: Vec::new(),
@@ -284,11 +291,13 @@ impl CollisionWorld {
             }
         };
         let pose = to_pose(&obstacle.pose);
+        let obstacle_rotation = obstacle.pose.rotation;
         let entry = Entry {
             obstacle,
             geometry,
             elements: None,
             local_box: Aabb::new_invalid(),
+            rotation: obstacle_rotation,
             pose,
             in_tree: false,
             position: self.order.len(),
@@ -396,7 +405,17 @@ impl CollisionWorld {
     /// Allocation-free; the trees follow at the next update.
     pub fn set_pose(&mut self, id: ObstacleId, pose: Transform) -> Result<()> {
         let (slot, e) = self.entry_mut(id)?;
-        super::check_pose(&e.obstacle.name, &pose)?;
+        if pose.rotation == e.obstacle.pose.rotation {
+            // Only the translation is new (a crowd, a tracked object).
+            if !pose.translation.vector.iter().all(|v| v.is_finite()) {
+                return Err(Error::param(
+                    format!("obstacle '{}'.pose", e.obstacle.name),
+                    "must be finite",
+                ));
+            }
+        } else {
+            super::check_pose(&e.obstacle.name, &pose)?;
+        }
         e.obstacle.pose = pose;
         if !e.dirty {
             e.dirty = true;
@@ -677,6 +696,7 @@ impl CollisionWorld {
             self.body_poses[b] = pose;
             let s = &self.bodies[b];
             self.body_boxes[b] = s.shape.compute_aabb(&pose).loosened(s.margin);
+            self.body_spheres[b] = (pose.transform_point(s.sphere.0), s.sphere.1);
             self.body_best[b] = f64::INFINITY;
             self.body_lower[b] = f64::INFINITY;
         }
@@ -693,7 +713,14 @@ impl CollisionWorld {
                 && e.dirty
             {
                 e.dirty = false;
-                e.pose = to_pose(&e.obstacle.pose);
+                let p = &e.obstacle.pose;
+                if p.rotation == e.rotation {
+                    let t = p.translation.vector;
+                    e.pose.translation = PVec::new(t.x, t.y, t.z);
+                } else {
+                    e.pose = to_pose(p);
+                    e.rotation = p.rotation;
+                }
                 if e.in_tree {
                     tree.set(slot, e.world_box());
                 }
@@ -955,6 +982,17 @@ impl CollisionWorld {
             let e = self.slots[c.slot as usize]
                 .as_ref()
                 .expect("a candidate's slot holds an obstacle");
+            // Bounding spheres more than the cutoff apart: the pair is beyond
+            // it (the boxes of the tree query may overlap by their corners
+            // only); the gap bounds its distance from below.
+            if let Some((centre, radius)) = e.geometry.sphere(&e.obstacle.shape, &e.pose, element) {
+                let (cb, rb) = self.body_spheres[b];
+                let g = (centre - cb).length() - radius - rb;
+                if g > reach {
+                    self.body_lower[b] = self.body_lower[b].min(g);
+                    continue;
+                }
+            }
             self.stats.exact_queries += 1;
             let (contact, margin_b) =
                 e.geometry
@@ -1068,6 +1106,12 @@ impl CollisionWorld {
     pub fn set_exact_min_distance(&mut self, exact: bool) {
         self.exact_min = exact;
     }
+}
+
+/// A shape's bounding sphere in its frame, dilated by `margin`.
+fn local_sphere(shape: &SharedShape, margin: f64) -> (PVec, f64) {
+    let b = shape.compute_local_bounding_sphere();
+    (b.center(), b.radius() + margin)
 }
 
 /// A report buffer before its first use.
