@@ -1,7 +1,10 @@
 //! SVG figures of a run, written without a plotting dependency.
 //!
 //! * `topview.svg`: world x–y plane with equal axes — obstacles (their
-//!   outline at z = 0 of their frame), the platform path, the EE path and its
+//!   outline at z = 0 of their frame; a set's elements as unstroked shapes;
+//!   a moving obstacle as its path and its outline where it was near the
+//!   robot at each snapshot), framed on the paths (obstacles more than
+//!   1.5 m beyond them are clipped), the platform path, the EE path and its
 //!   reference, the robot drawn at regular snapshots (platform outline and
 //!   heading, arm links through the joint origins), and the manipulability
 //!   ellipse of the (x, y) rows at each snapshot;

@@ -48,9 +48,11 @@
 //! "the world as seen now" ([`CollisionWorld::set_spheres`],
 //! [`CollisionWorld::set_boxes`], [`CollisionWorld::set_mesh`]). Moving an
 //! obstacle and replacing a set's elements allocate nothing once the world
-//! has held its largest sizes (buffers keep their capacity); adding an
-//! obstacle builds its parry shape and bounding-volume tree (allocation),
-//! removing one frees nothing. A world may be empty.
+//! has held its largest sizes and each set has shrunk once (buffers keep
+//! their capacity; the first shrink grows the list where parry's tree keeps
+//! freed nodes); adding an obstacle builds its parry shape and
+//! bounding-volume tree (allocation), removing one frees nothing. A world
+//! may be empty. docs/broad-phase.md#allocation has the details.
 //!
 //! # What an update computes
 //!
