@@ -478,8 +478,9 @@ impl Scenario {
         let world = if self.obstacles.is_empty() && self.robot.collision().self_pairs.is_empty() {
             None
         } else {
-            // Only the minimum distance is logged: exact at any distance by
-            // a best-first search of the obstacle tree, no reports.
+            // Only the minimum distance is logged: exact at any distance by a
+            // best-first search of the obstacle tree; the reports (needed by
+            // no one here) are the touching pairs only.
             let mut w = CollisionWorld::new(&self.robot, self.obstacles.clone())?;
             w.set_cutoff(0.0)?;
             w.set_exact_min_distance(true);
