@@ -1,7 +1,10 @@
 //! SVG figures of a run, written without a plotting dependency.
 //!
 //! * `topview.svg`: world x–y plane with equal axes — obstacles (their
-//!   outline at z = 0 of their frame), the platform path, the EE path and its
+//!   outline at z = 0 of their frame; a set's elements as unstroked shapes;
+//!   a moving obstacle as its path and its outline where it was near the
+//!   robot at each snapshot), framed on the paths (obstacles more than
+//!   1.5 m beyond them are clipped), the platform path, the EE path and its
 //!   reference, the robot drawn at regular snapshots (platform outline and
 //!   heading, arm links through the joint origins), and the manipulability
 //!   ellipse of the (x, y) rows at each snapshot;
@@ -72,6 +75,16 @@ impl Panel {
         let _ = writeln!(
             svg,
             "<polygon points=\"{d}\" fill=\"{fill}\" stroke=\"{stroke}\" stroke-width=\"1\"/>"
+        );
+    }
+
+    /// A circle of data radius r (the panel has equal axes).
+    fn circle(&self, svg: &mut String, c: (f64, f64), r: f64, fill: &str, stroke: &str) {
+        let (a, b) = self.map(c.0, c.1);
+        let rr = r / (self.xr.1 - self.xr.0) * self.w;
+        let _ = writeln!(
+            svg,
+            "<circle cx=\"{a:.2}\" cy=\"{b:.2}\" r=\"{rr:.2}\" fill=\"{fill}\" stroke=\"{stroke}\" stroke-width=\"1\"/>"
         );
     }
 
@@ -252,41 +265,76 @@ fn circle_pts(c: (f64, f64), r: f64) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// Obstacle outline in the x–y plane (world), or `None` for a half-space.
-fn obstacle_outline(shape: &ObstacleShape, pose: &crate::Transform) -> Option<Vec<(f64, f64)>> {
-    let local: Vec<Vector3<f64>> = match shape {
-        ObstacleShape::Ball { radius } => circle_pts((0.0, 0.0), *radius)
-            .into_iter()
-            .map(|(x, y)| Vector3::new(x, y, 0.0))
-            .collect(),
-        ObstacleShape::Cylinder { radius, .. } | ObstacleShape::Capsule { radius, .. } => {
-            circle_pts((0.0, 0.0), *radius)
-                .into_iter()
-                .map(|(x, y)| Vector3::new(x, y, 0.0))
-                .collect()
+/// An obstacle element's footprint in the x–y plane (world).
+enum Outline {
+    Circle((f64, f64), f64),
+    Polygon(Vec<(f64, f64)>),
+}
+
+impl Outline {
+    /// Bounding rectangle (x min, x max, y min, y max).
+    fn bounds(&self) -> (f64, f64, f64, f64) {
+        match self {
+            Outline::Circle((x, y), r) => (x - r, x + r, y - r, y + r),
+            Outline::Polygon(p) => p.iter().fold(
+                (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY),
+                |(a, b, c, d), (x, y)| (a.min(*x), b.max(*x), c.min(*y), d.max(*y)),
+            ),
         }
-        ObstacleShape::Cuboid { half_extents: h } => vec![
-            Vector3::new(-h[0], -h[1], 0.0),
-            Vector3::new(h[0], -h[1], 0.0),
-            Vector3::new(h[0], h[1], 0.0),
-            Vector3::new(-h[0], h[1], 0.0),
-        ],
-        ObstacleShape::ConvexPolyhedron { points } => {
-            let mut p: Vec<(f64, f64)> = points.iter().map(|p| (p[0], p[1])).collect();
-            p.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
-            hull(&p).into_iter().map(|(x, y)| Vector3::new(x, y, 0.0)).collect()
-        }
-        ObstacleShape::HalfSpace { .. } => return None,
+    }
+}
+
+/// The footprints of an obstacle's elements (its outline at z = 0 of its
+/// frame for a single shape; one per sphere, box, triangle or hull of a
+/// set), empty for a half-space.
+fn obstacle_outlines(shape: &ObstacleShape, pose: &crate::Transform) -> Vec<Outline> {
+    let world = |p: &[(f64, f64)]| -> Outline {
+        Outline::Polygon(
+            p.iter()
+                .map(|(x, y)| {
+                    let w = pose * nalgebra::Point3::new(*x, *y, 0.0);
+                    (w.x, w.y)
+                })
+                .collect(),
+        )
     };
-    Some(
-        local
+    let at = |c: &[f64; 3]| {
+        let w = pose * nalgebra::Point3::from(*c);
+        (w.x, w.y)
+    };
+    let rect = |c: (f64, f64), h: [f64; 3]| {
+        vec![
+            (c.0 - h[0], c.1 - h[1]),
+            (c.0 + h[0], c.1 - h[1]),
+            (c.0 + h[0], c.1 + h[1]),
+            (c.0 - h[0], c.1 + h[1]),
+        ]
+    };
+    let hull_of = |points: &[[f64; 3]]| {
+        let mut p: Vec<(f64, f64)> = points.iter().map(|p| (p[0], p[1])).collect();
+        p.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        hull(&p)
+    };
+    match shape {
+        ObstacleShape::Ball { radius }
+        | ObstacleShape::Cylinder { radius, .. }
+        | ObstacleShape::Capsule { radius, .. } => {
+            vec![Outline::Circle(at(&[0.0; 3]), *radius)]
+        }
+        ObstacleShape::Cuboid { half_extents: h } => vec![world(&rect((0.0, 0.0), *h))],
+        ObstacleShape::ConvexPolyhedron { points } => vec![world(&hull_of(points))],
+        ObstacleShape::HalfSpace { .. } => vec![],
+        ObstacleShape::Spheres { radius, centres } => centres.iter().map(|c| Outline::Circle(at(c), *radius)).collect(),
+        ObstacleShape::Boxes { half_extents, centres } => centres
             .iter()
-            .map(|p| {
-                let w = pose * nalgebra::Point3::from(*p);
-                (w.x, w.y)
-            })
+            .map(|c| world(&rect((c[0], c[1]), *half_extents)))
             .collect(),
-    )
+        ObstacleShape::TriangleMesh { vertices, triangles } => triangles
+            .iter()
+            .map(|t| world(&t.map(|k| (vertices[k as usize][0], vertices[k as usize][1]))))
+            .collect(),
+        ObstacleShape::ConvexHulls { hulls } => hulls.iter().map(|h| world(&hull_of(h))).collect(),
+    }
 }
 
 /// Monotone-chain convex hull of sorted points.
@@ -350,14 +398,60 @@ fn topview(scenario: &Scenario, rows: &[LogRow]) -> Result<String> {
     }
     let mut xs: Vec<f64> = ee.iter().chain(&base).chain(&reference).map(|p| p.0).collect();
     let mut ys: Vec<f64> = ee.iter().chain(&base).chain(&reference).map(|p| p.1).collect();
-    let outlines: Vec<Vec<(f64, f64)>> = scenario
+    // The view: the paths, and the obstacles within VIEW_REACH of them (a
+    // world of thousands of obstacles does not shrink the robot to a dot);
+    // what lies outside is clipped.
+    const VIEW_REACH: f64 = 1.5;
+    let (px, py) = (range(xs.iter().copied()), range(ys.iter().copied()));
+    let near = |b: (f64, f64, f64, f64)| {
+        b.1 >= px.0 - VIEW_REACH && b.0 <= px.1 + VIEW_REACH && b.3 >= py.0 - VIEW_REACH && b.2 <= py.1 + VIEW_REACH
+    };
+    // Static obstacles: their footprints, in view. Moving ones: a thin line
+    // along the path of their frame over the run, and their footprints at
+    // each snapshot time where they are then within MOVING_REACH of the
+    // platform or the EE, shaded as the robot snapshot of that time (a
+    // crowd of a hundred stays readable).
+    const MOVING_REACH: f64 = 1.2;
+    let t_end = rows.last().map_or(0.0, |r| r.t);
+    let moving = |o: &&crate::collision::Obstacle| o.velocity != Vector3::zeros();
+    let fixed: Vec<(Vec<Outline>, bool)> = scenario
         .obstacles
         .iter()
-        .filter_map(|o| obstacle_outline(&o.shape, &o.pose))
+        .filter(|o| !moving(o))
+        .map(|o| {
+            let outlines = obstacle_outlines(&o.shape, &o.pose)
+                .into_iter()
+                .filter(|ol| near(ol.bounds()))
+                .collect();
+            (outlines, o.shape.is_set())
+        })
         .collect();
-    for o in &outlines {
-        xs.extend(o.iter().map(|p| p.0));
-        ys.extend(o.iter().map(|p| p.1));
+    let tracks: Vec<[(f64, f64); 2]> = scenario
+        .obstacles
+        .iter()
+        .filter(moving)
+        .map(|o| {
+            let (a, b) = (o.pose.translation.vector, o.pose_at(t_end).translation.vector);
+            [(a.x, a.y), (b.x, b.y)]
+        })
+        .collect();
+    let mut passing: Vec<(usize, Outline)> = vec![];
+    for &i in &snaps {
+        for o in scenario.obstacles.iter().filter(moving) {
+            for ol in obstacle_outlines(&o.shape, &o.pose_at(rows[i].t)) {
+                let (x0, x1, y0, y1) = ol.bounds();
+                let c = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+                let d = |p: (f64, f64)| ((p.0 - c.0).powi(2) + (p.1 - c.1).powi(2)).sqrt();
+                if d(base[i]).min(d(ee[i])) < MOVING_REACH {
+                    passing.push((i, ol));
+                }
+            }
+        }
+    }
+    for o in fixed.iter().flat_map(|(o, _)| o).chain(passing.iter().map(|(_, o)| o)) {
+        let (x0, x1, y0, y1) = o.bounds();
+        xs.extend([x0, x1]);
+        ys.extend([y0, y1]);
     }
     let (mut xr, mut yr) = (range(xs.into_iter()), range(ys.into_iter()));
     let margin = 0.4;
@@ -384,9 +478,31 @@ fn topview(scenario: &Scenario, rows: &[LogRow]) -> Result<String> {
         h + 90.0
     );
     panel.axes(&mut svg, "x [m]", "y [m]", &format!("{} — top view", scenario.name));
-    for o in &outlines {
-        panel.polygon(&mut svg, o, "#bbbbbb", "#555555");
+    let _ = writeln!(
+        svg,
+        "<clipPath id=\"view\"><rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\"/></clipPath><g clip-path=\"url(#view)\">",
+        panel.x0, panel.y0, panel.w, panel.h
+    );
+    for t in &tracks {
+        panel.polyline(&mut svg, t.iter().copied(), "#d4d4d4", 0.8, false);
     }
+    let draw = |svg: &mut String, o: &Outline, fill: &str, stroke: &str| match o {
+        Outline::Circle(c, r) => panel.circle(svg, *c, *r, fill, stroke),
+        Outline::Polygon(p) => panel.polygon(svg, p, fill, stroke),
+    };
+    for (outlines, set) in &fixed {
+        // The elements of a set are drawn without outline strokes, so that
+        // thousands of them read as a shaded region.
+        let stroke = if *set { "none" } else { "#555555" };
+        for o in outlines {
+            draw(&mut svg, o, "#bbbbbb", stroke);
+        }
+    }
+    for (i, o) in &passing {
+        let shade = 0.25 + 0.75 * (rows[*i].t / duration);
+        draw(&mut svg, o, "none", &format!("rgba(150,60,60,{shade:.2})"));
+    }
+    let _ = writeln!(svg, "</g>");
     // Snapshots: platform outline + heading, arm links, manipulability ellipse.
     let mut jxy = DMatrix::zeros(2, robot.n_eta());
     for (k, &i) in snaps.iter().enumerate() {

@@ -382,7 +382,7 @@ impl Scenario {
             .obstacles
             .iter()
             .enumerate()
-            .map(|(i, o)| o.build(i))
+            .map(|(i, o)| o.build(i, dir))
             .collect::<Result<Vec<_>>>()?;
         let scenario = Scenario {
             name: file.name.clone().unwrap_or_else(|| default_name.to_string()),
@@ -479,7 +479,13 @@ impl Scenario {
         let world = if self.obstacles.is_empty() && self.robot.collision().self_pairs.is_empty() {
             None
         } else {
-            Some(CollisionWorld::new(&self.robot, self.obstacles.clone())?)
+            // Only the minimum distance is logged: exact at any distance by a
+            // best-first search of the obstacle tree; the reports (needed by
+            // no one here) are the touching pairs only.
+            let mut w = CollisionWorld::new(&self.robot, self.obstacles.clone())?;
+            w.set_cutoff(0.0)?;
+            w.set_exact_min_distance(true);
+            Some(w)
         };
         Ok(Monitor::new(&self.robot, self.task.clone(), world))
     }
