@@ -328,44 +328,80 @@ fn arm_bodies(s: &Scenario) -> Vec<ArmBody> {
 
 fn obstacles_json(s: &Scenario) -> Value {
     let mut moving = 0usize;
-    let list: Vec<Value> = s
-        .obstacles
-        .iter()
-        .map(|o| {
-            let shape = match &o.shape {
-                ObstacleShape::Ball { radius } => json!({"shape": "ball", "radius": radius}),
-                ObstacleShape::Cuboid { half_extents } => json!({"shape": "cuboid", "half_extents": half_extents}),
-                ObstacleShape::Capsule { half_height, radius } => {
-                    json!({"shape": "capsule", "half_height": half_height, "radius": radius})
-                }
-                ObstacleShape::Cylinder { half_height, radius } => {
-                    json!({"shape": "cylinder", "half_height": half_height, "radius": radius})
-                }
-                ObstacleShape::ConvexPolyhedron { points } => {
-                    json!({"shape": "convex", "points": points, "triangles": hull_triangles(points)})
-                }
-                ObstacleShape::HalfSpace { normal } => json!({"shape": "half_space", "normal": normal}),
-            };
-            let r = o.pose.rotation.matrix();
-            let index = if o.velocity != Vector3::zeros() {
-                moving += 1;
-                json!(moving - 1)
-            } else {
-                Value::Null
-            };
+    let mut list: Vec<Value> = Vec::new();
+    for o in &s.obstacles {
+        let r = o.pose.rotation.matrix();
+        let index = if o.velocity != Vector3::zeros() {
+            moving += 1;
+            json!(moving - 1)
+        } else {
+            Value::Null
+        };
+        let rotation = json!(
+            (0..3)
+                .flat_map(|i| (0..3).map(move |j| r[(i, j)]))
+                .collect::<Vec<f64>>()
+        );
+        let entry = |shape: Value, offset: Option<Vector3<f64>>| {
             let mut v = shape;
             v["name"] = json!(o.name);
-            v["position"] = vec3(&o.pose.translation.vector);
-            v["rotation"] = json!(
-                (0..3)
-                    .flat_map(|i| (0..3).map(move |j| r[(i, j)]))
-                    .collect::<Vec<f64>>()
-            );
+            let d = offset.unwrap_or_else(Vector3::zeros);
+            v["position"] = vec3(&(o.pose.translation.vector + d));
+            if offset.is_some() {
+                v["offset"] = vec3(&d);
+            }
+            v["rotation"] = rotation.clone();
             v["velocity"] = vec3(&o.velocity);
-            v["moving"] = index;
+            v["moving"] = index.clone();
             v
-        })
-        .collect();
+        };
+        // The offset of an element centred at c in the obstacle frame.
+        let at = |c: &[f64; 3]| Some(r * Vector3::from(*c));
+        match &o.shape {
+            ObstacleShape::Ball { radius } => list.push(entry(json!({"shape": "ball", "radius": radius}), None)),
+            ObstacleShape::Cuboid { half_extents } => {
+                list.push(entry(json!({"shape": "cuboid", "half_extents": half_extents}), None))
+            }
+            ObstacleShape::Capsule { half_height, radius } => list.push(entry(
+                json!({"shape": "capsule", "half_height": half_height, "radius": radius}),
+                None,
+            )),
+            ObstacleShape::Cylinder { half_height, radius } => list.push(entry(
+                json!({"shape": "cylinder", "half_height": half_height, "radius": radius}),
+                None,
+            )),
+            ObstacleShape::ConvexPolyhedron { points } => list.push(entry(
+                json!({"shape": "convex", "points": points, "triangles": hull_triangles(points)}),
+                None,
+            )),
+            ObstacleShape::HalfSpace { normal } => {
+                list.push(entry(json!({"shape": "half_space", "normal": normal}), None))
+            }
+            // Sets are drawn element by element.
+            ObstacleShape::Spheres { radius, centres } => {
+                for c in centres {
+                    list.push(entry(json!({"shape": "ball", "radius": radius}), at(c)));
+                }
+            }
+            ObstacleShape::Boxes { half_extents, centres } => {
+                for c in centres {
+                    list.push(entry(json!({"shape": "cuboid", "half_extents": half_extents}), at(c)));
+                }
+            }
+            ObstacleShape::TriangleMesh { vertices, triangles } => list.push(entry(
+                json!({"shape": "convex", "points": vertices, "triangles": triangles}),
+                None,
+            )),
+            ObstacleShape::ConvexHulls { hulls } => {
+                for h in hulls {
+                    list.push(entry(
+                        json!({"shape": "convex", "points": h, "triangles": hull_triangles(h)}),
+                        None,
+                    ));
+                }
+            }
+        }
+    }
     Value::Array(list)
 }
 

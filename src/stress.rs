@@ -505,11 +505,11 @@ impl Checked<'_> {
             let mut near: Vec<&crate::collision::DistanceReport> =
                 world.reports().iter().filter(|r| r.distance < o.influence).collect();
             near.sort_by(|a, b| a.distance.total_cmp(&b.distance));
-            let covered = o.max_rows.is_none_or(|k| near.len() <= k);
+            // The QP's rows: max_rows, or one per pair up to the default cap.
+            let k = o.max_rows.unwrap_or(crate::control::MAX_DEFAULT_OBSTACLE_ROWS);
+            let covered = near.len() <= k;
             self.step_covered.get_or_insert(covered);
-            if let Some(k) = o.max_rows {
-                near.truncate(k);
-            }
+            near.truncate(k);
             for rep in near {
                 let norm = rep.row.iter().map(|v| v * v).sum::<f64>().sqrt();
                 if norm == 0.0 {

@@ -261,6 +261,36 @@ fn an_empty_world_with_dampers_has_the_default_number_of_obstacle_rows() {
         .build()
         .unwrap();
     assert_eq!(capped.n_inequalities(), plain.n_inequalities() + 3);
+    // Many pairs at construction: one row per pair, up to the cap.
+    let balls = |n: usize| -> Vec<Obstacle> {
+        (0..n)
+            .map(|i| {
+                Obstacle::new(
+                    format!("b{i}"),
+                    ObstacleShape::Ball { radius: 0.05 },
+                    at(2.0 + 0.2 * i as f64, 3.0, 0.0),
+                )
+            })
+            .collect()
+    };
+    let few = QpController::builder(&robot)
+        .task(planar_task())
+        .obstacles(balls(2))
+        .obstacle_dampers(0.3, 0.1, 1.0)
+        .build()
+        .unwrap();
+    assert_eq!(few.n_inequalities(), plain.n_inequalities() + few.world().n_pairs());
+    let many = QpController::builder(&robot)
+        .task(planar_task())
+        .obstacles(balls(40))
+        .obstacle_dampers(0.3, 0.1, 1.0)
+        .build()
+        .unwrap();
+    assert!(many.world().n_pairs() > tandem::control::MAX_DEFAULT_OBSTACLE_ROWS);
+    assert_eq!(
+        many.n_inequalities(),
+        plain.n_inequalities() + tandem::control::MAX_DEFAULT_OBSTACLE_ROWS
+    );
 }
 
 #[test]

@@ -29,8 +29,9 @@ pub use qp::certificate::{Certificate, primal_residual};
 pub use decomposed::{DecomposedController, DecomposedSettings, HeadingLaw, PlatformPlanner};
 pub use pinv::{PinvController, PinvSettings, PseudoInverse, SINGULAR_FALLBACK_MU};
 pub use qp::{
-    AccelerationLimit, Backend, ClarabelProblem, DEFAULT_OBSTACLE_ROWS, JointLimitDamper, ObstacleDamper, QpController,
-    QpSettings, SolvedBy, SolverSettings, StuckDetection, VelocityBounds, WheelSpeedLimits,
+    AccelerationLimit, Backend, ClarabelProblem, DEFAULT_OBSTACLE_ROWS, JointLimitDamper, MAX_DEFAULT_OBSTACLE_ROWS,
+    ObstacleDamper, QpController, QpSettings, SolvedBy, SolverSettings, StuckDetection, VelocityBounds,
+    WheelSpeedLimits,
 };
 pub use tracking::{EXACT_DISTANCE_REACH, Tracking};
 

@@ -309,7 +309,10 @@
     g.obstacles = DATA.obstacles.map((ob) => {
       if (ob.moving === null || L.obstacles === null) return ob.position;
       const p = o + L.obstacles + 3 * ob.moving;
-      return [F[p], F[p + 1], F[p + 2]];
+      // An element of a set (spheres, boxes, a mesh) sits at a fixed offset
+      // (world frame) from the set's moving frame.
+      const d = ob.offset || [0, 0, 0];
+      return [F[p] + d[0], F[p + 1] + d[1], F[p + 2] + d[2]];
     });
     return g;
   }

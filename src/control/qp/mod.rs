@@ -82,8 +82,8 @@ mod settings;
 
 pub use backend::ClarabelProblem;
 pub use settings::{
-    AccelerationLimit, Backend, DEFAULT_OBSTACLE_ROWS, JointLimitDamper, ObstacleDamper, QpSettings, SolverSettings,
-    StuckDetection, VelocityBounds, WheelSpeedLimits,
+    AccelerationLimit, Backend, DEFAULT_OBSTACLE_ROWS, JointLimitDamper, MAX_DEFAULT_OBSTACLE_ROWS, ObstacleDamper,
+    QpSettings, SolverSettings, StuckDetection, VelocityBounds, WheelSpeedLimits,
 };
 
 use backend::{Problem, build_problem, status_of};
@@ -332,9 +332,11 @@ impl QpController {
         }
         let n_pairs = world.reports().len();
         if let Some(o) = &settings.obstacles {
-            let n = o
-                .max_rows
-                .unwrap_or(if n_pairs > 0 { n_pairs } else { DEFAULT_OBSTACLE_ROWS });
+            let n = o.max_rows.unwrap_or(if n_pairs > 0 {
+                n_pairs.min(MAX_DEFAULT_OBSTACLE_ROWS)
+            } else {
+                DEFAULT_OBSTACLE_ROWS
+            });
             rows.extend((0..n).map(|slot| Row::Obstacle { slot }));
         }
         let mut limit_rows = Vec::with_capacity(limits.len());

@@ -9,6 +9,11 @@ use crate::model::MobileManipulator;
 /// [`ObstacleDamper::max_rows`] is not set.
 pub const DEFAULT_OBSTACLE_ROWS: usize = 16;
 
+/// Most obstacle rows a QP gets when [`ObstacleDamper::max_rows`] is not
+/// set, however many pairs its initial world has (a world of thousands of
+/// obstacles would otherwise give thousands of rows, nearly all inactive).
+pub const MAX_DEFAULT_OBSTACLE_ROWS: usize = 64;
+
 /// Which solver answers the QP each cycle (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Backend {
@@ -116,7 +121,8 @@ pub struct ObstacleDamper {
     /// them with the k pairs of smallest distance (a pair is only left out
     /// while k closer pairs exist); rows without a pair are inactive
     /// (`0 ≤ 1`). `None`: as many rows as the world has pairs at
-    /// construction, or [`DEFAULT_OBSTACLE_ROWS`] when it has none. While
+    /// construction, at most [`MAX_DEFAULT_OBSTACLE_ROWS`], or
+    /// [`DEFAULT_OBSTACLE_ROWS`] when it has none. While
     /// more than k pairs are within the influence distance, the pairs beyond
     /// the k closest have no row, and the stopping distance is not promised
     /// for them.
