@@ -111,10 +111,12 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
-    /// Time the control cycles of the pseudo-inverse law, the QP, and the QP
-    /// with Clarabel forced every cycle, on the same seeded states,
-    /// interleaved, in one process; print one JSON object (medians, p99 and
-    /// maxima in µs, QP/pseudo-inverse median ratios, Clarabel iterations,
+    /// Time the control cycles of the pseudo-inverse law, the QP, the QP
+    /// with Clarabel forced every cycle and the coordinated QP (the QP with
+    /// the planner and posture tasks of the coordinated S1), on the same
+    /// seeded states, interleaved, in one process; print one JSON object
+    /// (medians, p99 and maxima in µs, QP/pseudo-inverse and coordinated/QP
+    /// median ratios, Clarabel iterations,
     /// the fractions of QP cycles that called Clarabel, that the working-set
     /// check solved and that had an active damper, heap allocations per cycle
     /// counted by the binary's global allocator).
@@ -703,14 +705,16 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
     // The loop set: 4 s of a closed-loop run (2 s out, 2 s back).
     let n_states = if set == StateSet::Loop { 400 } else { 256 };
     let mut b = tandem::benchmark::cycle_bench(&r, obstacles, n_states, 42, set)?;
+    let mut coordinated = coordinated_qp(&r, &b)?;
     // Warm-up.
     for (q, t) in b.states.iter().zip(&b.targets).take(16) {
         b.pinv.control(q, t)?;
         b.qp.control(q, t)?;
         b.qp_every_cycle.control(q, t)?;
+        coordinated.control(q, t)?;
     }
-    let mut times = [(); 3].map(|_| Vec::with_capacity(cycles));
-    let mut allocations = [0usize; 3];
+    let mut times = [(); 4].map(|_| Vec::with_capacity(cycles));
+    let mut allocations = [0usize; 4];
     let (mut iters, mut solver_times) = (Vec::with_capacity(cycles), Vec::with_capacity(cycles));
     let (mut called, mut active, mut working) = (0usize, 0usize, 0usize);
     let mut cert_times = Vec::with_capacity(cycles);
@@ -723,7 +727,8 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
             match i {
                 0 => std::hint::black_box(b.pinv.control(q, &tq)?.u[0]),
                 1 => std::hint::black_box(b.qp.control(q, &tq)?.u[0]),
-                _ => std::hint::black_box(b.qp_every_cycle.control(q, &tq)?.u[0]),
+                2 => std::hint::black_box(b.qp_every_cycle.control(q, &tq)?.u[0]),
+                _ => std::hint::black_box(coordinated.control(q, &tq)?.u[0]),
             };
             let dt = t0.elapsed().as_secs_f64() * 1e6;
             *a += ALLOCATIONS.load(Ordering::Relaxed) - a0;
@@ -749,8 +754,8 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
         }
         iters.push(b.qp_every_cycle.iterations() as f64);
     }
-    let [tp, tq, te] = times;
-    let (sp, sq, se) = (stats(tp), stats(tq), stats(te));
+    let [tp, tq, te, tc] = times;
+    let (sp, sq, se, sc) = (stats(tp), stats(tq), stats(te), stats(tc));
     let median = |v: &serde_json::Value| v["median"].as_f64().unwrap_or(f64::NAN);
     let per_cycle = |a: usize| a as f64 / cycles as f64;
     let out = json!({
@@ -763,6 +768,8 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
         "pinv_cycle_us": sp,
         "qp_cycle_us": sq,
         "qp_every_cycle_us": se,
+        "qp_coordinated_cycle_us": sc,
+        "ratio_coordinated_over_qp_median": median(&sc) / median(&sq),
         "ratio_median": median(&sq) / median(&sp),
         "ratio_p99_over_pinv_median": sq["p99"].as_f64().unwrap_or(f64::NAN) / median(&sp),
         "ratio_every_cycle_median": median(&se) / median(&sp),
@@ -777,10 +784,37 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
             "pinv": per_cycle(allocations[0]),
             "qp": per_cycle(allocations[1]),
             "qp_every_cycle": per_cycle(allocations[2]),
+            "qp_coordinated": per_cycle(allocations[3]),
         },
     });
     println!("{}", serde_json::to_string_pretty(&out)?);
     Ok(())
+}
+
+/// The benchmark's QP with the coordination tasks of the coordinated S1: the
+/// decomposition's platform reference (tracked by the unicycle law on a
+/// unicycle, as a pose error otherwise) and the arm posture, both towards
+/// the arm posture of the first state.
+fn coordinated_qp(
+    r: &MobileManipulator,
+    b: &tandem::benchmark::CycleBench,
+) -> Result<tandem::control::QpController, Box<dyn std::error::Error>> {
+    use tandem::control::tasks::{PlannerTask, PlatformRows, PostureTask, TrackedPlannerTask};
+    let qa0 = b.states[0][r.arm_offset()..].to_vec();
+    let mut builder = tandem::control::QpController::builder(r)
+        .task(b.qp.tracking().task().clone())
+        .settings(b.qp.settings().clone())
+        .obstacles(tandem::control::Controller::world(&b.qp).obstacles().cloned().collect())
+        .add_task(PostureTask::new(r, qa0.clone(), 1.0, 0.1)?);
+    let heading = tandem::control::HeadingLaw::Tangent;
+    if r.platform().posture_dim() == 3 {
+        builder = if matches!(r.platform().geometry(), tandem::PlatformGeometry::Unicycle { .. }) {
+            builder.add_task(TrackedPlannerTask::new(r, heading, &qa0, [2.0, 100.0, 6.0], 10.0)?)
+        } else {
+            builder.add_task(PlannerTask::new(r, heading, &qa0, PlatformRows::Pose, 1.0, 10.0)?)
+        };
+    }
+    Ok(builder.build()?)
 }
 
 fn compare(
