@@ -225,7 +225,7 @@ impl QpLimit for ObstacleDamperLimit {
         let n_u = ctx.robot.n_u();
         let n_eta = ctx.robot.n_eta();
         let reports = ctx.world.reports();
-        let filled = closest_pairs(reports, &mut self.order);
+        let filled = ctx.world.closest_pairs(&mut self.order);
         let o = &self.damper;
         for slot in 0..self.k {
             let row = &mut g[slot * n_u..(slot + 1) * n_u];
@@ -244,35 +244,4 @@ impl QpLimit for ObstacleDamperLimit {
         }
         Ok(())
     }
-}
-
-/// The pairs for `order.len()` rows: all of them in report order when there
-/// are at most that many, else the closest, nearest first (insertion into
-/// the fixed buffer: no allocation). Returns how many slots are filled.
-pub(crate) fn closest_pairs(reports: &[crate::collision::DistanceReport], order: &mut [usize]) -> usize {
-    let k = order.len();
-    if reports.len() <= k {
-        for (i, slot) in order.iter_mut().enumerate().take(reports.len()) {
-            *slot = i;
-        }
-        return reports.len();
-    }
-    if k == 0 {
-        return 0;
-    }
-    let mut filled = 0;
-    for (i, rep) in reports.iter().enumerate() {
-        let d = rep.distance;
-        if filled == k && d.partial_cmp(&reports[order[k - 1]].distance) != Some(std::cmp::Ordering::Less) {
-            continue;
-        }
-        let mut j = filled.min(k - 1);
-        while j > 0 && d < reports[order[j - 1]].distance {
-            order[j] = order[j - 1];
-            j -= 1;
-        }
-        order[j] = i;
-        filled = (filled + 1).min(k);
-    }
-    filled
 }

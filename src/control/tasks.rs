@@ -109,6 +109,22 @@ fn needs_posture(robot: &MobileManipulator, what: &str) -> Result<()> {
     Ok(())
 }
 
+/// The planner of a heading law for the preferred arm posture q_a⁰ (length
+/// n_a): r0 is the EE position in the platform frame at q_a⁰.
+fn planner(
+    robot: &MobileManipulator,
+    heading: HeadingLaw,
+    preferred_arm: &[f64],
+    what: &str,
+) -> Result<PlatformPlanner> {
+    crate::error::check_vector(&format!("{what}.preferred_arm"), preferred_arm, robot.arm().dof())?;
+    let r0 = (robot.mount() * robot.arm().ee_pose(preferred_arm)?).translation.vector;
+    Ok(PlatformPlanner {
+        heading,
+        r0: Vector2::new(r0.x, r0.y),
+    })
+}
+
 /// The platform pose (or its position, or its heading) in the world frame,
 /// towards a target set by the caller (e.g. each cycle, from a planner):
 /// `e = (x*, y*, θ*) − (x, y, θ)` (θ wrapped), feed-forward
@@ -256,17 +272,8 @@ impl PlannerTask {
     ) -> Result<Self> {
         needs_posture(robot, "controller.tasks.planner")?;
         check_gain_weight("controller.tasks.planner", gain, weight)?;
-        crate::error::check_vector(
-            "controller.tasks.planner.preferred_arm",
-            preferred_arm,
-            robot.arm().dof(),
-        )?;
-        let r0 = (robot.mount() * robot.arm().ee_pose(preferred_arm)?).translation.vector;
         Ok(PlannerTask {
-            planner: PlatformPlanner {
-                heading,
-                r0: Vector2::new(r0.x, r0.y),
-            },
+            planner: planner(robot, heading, preferred_arm, "controller.tasks.planner")?,
             rows,
             gain,
             weight,
@@ -404,17 +411,8 @@ impl TrackedPlannerTask {
                 format!("must be positive and finite, got {k}"),
             ));
         }
-        crate::error::check_vector(
-            "controller.tasks.tracked_planner.preferred_arm",
-            preferred_arm,
-            robot.arm().dof(),
-        )?;
-        let r0 = (robot.mount() * robot.arm().ee_pose(preferred_arm)?).translation.vector;
         Ok(TrackedPlannerTask {
-            planner: PlatformPlanner {
-                heading,
-                r0: Vector2::new(r0.x, r0.y),
-            },
+            planner: planner(robot, heading, preferred_arm, "controller.tasks.tracked_planner")?,
             tracker: FeasibleTracker { gain },
             weight,
         })
