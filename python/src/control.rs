@@ -543,6 +543,31 @@ pub fn shape_dict<'py>(py: Python<'py>, shape: &ObstacleShape) -> PyResult<Bound
             d.set_item("shape", "half_space")?;
             d.set_item("normal", normal.to_vec())?;
         }
+        ObstacleShape::Spheres { radius, centres } => {
+            d.set_item("shape", "spheres")?;
+            d.set_item("radius", radius)?;
+            d.set_item("centres", centres.iter().map(|p| p.to_vec()).collect::<Vec<_>>())?;
+        }
+        ObstacleShape::Boxes { half_extents, centres } => {
+            d.set_item("shape", "boxes")?;
+            d.set_item("half_extents", half_extents.to_vec())?;
+            d.set_item("centres", centres.iter().map(|p| p.to_vec()).collect::<Vec<_>>())?;
+        }
+        ObstacleShape::TriangleMesh { vertices, triangles } => {
+            d.set_item("shape", "mesh")?;
+            d.set_item("vertices", vertices.iter().map(|p| p.to_vec()).collect::<Vec<_>>())?;
+            d.set_item("triangles", triangles.iter().map(|t| t.to_vec()).collect::<Vec<_>>())?;
+        }
+        ObstacleShape::ConvexHulls { hulls } => {
+            d.set_item("shape", "convex_hulls")?;
+            d.set_item(
+                "hulls",
+                hulls
+                    .iter()
+                    .map(|h| h.iter().map(|p| p.to_vec()).collect::<Vec<_>>())
+                    .collect::<Vec<_>>(),
+            )?;
+        }
     }
     Ok(d)
 }

@@ -1819,7 +1819,7 @@ impl World {
     /// ``point_other``, ``normal`` (from the other shape to the robot) and
     /// ``exact``.
     fn distances<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
-        type Row = (String, String, f64, [f64; 3], [f64; 3], [f64; 3], bool);
+        type Row = (String, String, f64, [f64; 3], [f64; 3], [f64; 3], usize);
         let rows: Vec<Row> = self.shared.with("World.distances", |c| {
             let w = c.as_ref().world();
             let names: Vec<String> = w.obstacles().map(|o| o.name.clone()).collect();
@@ -1840,13 +1840,13 @@ impl World {
                         r.point_robot.into(),
                         r.point_other.into(),
                         r.normal.into(),
-                        r.exact,
+                        r.element,
                     )
                 })
                 .collect())
         })?;
         rows.into_iter()
-            .map(|(body, other, d, pr, po, n, exact)| {
+            .map(|(body, other, d, pr, po, n, element)| {
                 let x = PyDict::new(py);
                 x.set_item("body", body)?;
                 x.set_item("other", other)?;
@@ -1854,7 +1854,10 @@ impl World {
                 x.set_item("point_robot", arr1(py, &pr))?;
                 x.set_item("point_other", arr1(py, &po))?;
                 x.set_item("normal", arr1(py, &n))?;
-                x.set_item("exact", exact)?;
+                // Reports are kept for the pairs within the cutoff only, and
+                // those are exact.
+                x.set_item("exact", true)?;
+                x.set_item("element", element)?;
                 Ok(x)
             })
             .collect()

@@ -459,27 +459,6 @@ pub(crate) struct Parts<'a> {
     pub dt: f64,
 }
 
-fn pseudo_inverse(
-    kind: Option<PinvKind>,
-    damping: Option<f64>,
-    eps_sigma: Option<f64>,
-    mu_max: Option<f64>,
-    damping_default: Option<f64>,
-) -> Result<PseudoInverse> {
-    Ok(match kind.unwrap_or_default() {
-        PinvKind::Exact => PseudoInverse::Exact,
-        PinvKind::Damped => PseudoInverse::Damped {
-            mu: damping
-                .or(damping_default)
-                .ok_or_else(|| Error::param("controller.damping", "required with pseudo_inverse = \"damped\""))?,
-        },
-        PinvKind::Adaptive => PseudoInverse::Adaptive {
-            eps_sigma: eps_sigma.unwrap_or(0.05),
-            mu_max: mu_max.unwrap_or(0.05),
-        },
-    })
-}
-
 /// The mode keys of a pseudo-inverse: each only with its mode; values in
 /// range.
 fn check_pinv_keys(
@@ -612,13 +591,18 @@ impl PinvConfig {
             .task(parts.task.clone())
             .criteria(parts.criteria.to_vec())
             .obstacles(parts.obstacles.to_vec())
-            .pseudo_inverse(pseudo_inverse(
-                self.pseudo_inverse,
-                self.damping,
-                self.eps_sigma,
-                self.mu_max,
-                None,
-            )?)
+            .pseudo_inverse(match self.pseudo_inverse.unwrap_or_default() {
+                PinvKind::Exact => PseudoInverse::Exact,
+                PinvKind::Damped => PseudoInverse::Damped {
+                    mu: self.damping.ok_or_else(|| {
+                        Error::param("controller.damping", "required with pseudo_inverse = \"damped\"")
+                    })?,
+                },
+                PinvKind::Adaptive => PseudoInverse::Adaptive {
+                    eps_sigma: self.eps_sigma.unwrap_or(0.05),
+                    mu_max: self.mu_max.unwrap_or(0.05),
+                },
+            })
             .null_space_norm_max(
                 self.null_space_norm_max
                     .unwrap_or(PinvSettings::DEFAULT_NULL_SPACE_NORM_MAX),
@@ -630,21 +614,16 @@ impl QpConfig {
     /// The pseudo-inverse side of `tandem compare` (damped without a
     /// `damping` uses μ = 0.05).
     pub(crate) fn pinv_builder<'r>(&self, parts: &Parts<'r>) -> Result<PinvBuilder<'r>> {
-        Ok(PinvController::builder(parts.robot)
-            .task(parts.task.clone())
-            .criteria(parts.criteria.to_vec())
-            .obstacles(parts.obstacles.to_vec())
-            .pseudo_inverse(pseudo_inverse(
-                self.pseudo_inverse,
-                self.damping,
-                self.eps_sigma,
-                self.mu_max,
-                Some(crate::control::pinv_fallback_mu()),
-            )?)
-            .null_space_norm_max(
-                self.null_space_norm_max
-                    .unwrap_or(PinvSettings::DEFAULT_NULL_SPACE_NORM_MAX),
-            ))
+        let damped = self.pseudo_inverse == Some(PinvKind::Damped);
+        PinvConfig {
+            pseudo_inverse: self.pseudo_inverse,
+            damping: self.damping.or(damped.then(crate::control::pinv_fallback_mu)),
+            eps_sigma: self.eps_sigma,
+            mu_max: self.mu_max,
+            null_space_norm_max: self.null_space_norm_max,
+            criteria: Vec::new(),
+        }
+        .builder(parts)
     }
 
     /// The QP builder of this configuration (`simulation.dt` is the period
