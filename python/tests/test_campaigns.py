@@ -29,7 +29,13 @@ def test_run_returns_the_summary_and_the_trajectory(problems, tmp_path):
     # With an output folder, the files of `tandem run` and the same numbers.
     out = tmp_path / "g0"
     written = tandem.run(problems / "g0_blackboard.toml", out)
-    assert {p.name for p in out.iterdir()} == {"trajectory.csv", "summary.json", "topview.svg", "timeplots.svg"}
+    assert {p.name for p in out.iterdir()} == {
+        "trajectory.csv",
+        "summary.json",
+        "topview.svg",
+        "timeplots.svg",
+        "replay.html",
+    }
     on_disk = json.loads((out / "summary.json").read_text())
     assert on_disk["final_q"] == written["summary"]["final_q"] == s["final_q"]
     assert np.array_equal(written["trajectory"]["q"], tr["q"])

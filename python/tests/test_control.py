@@ -54,8 +54,17 @@ def test_a_python_loop_reproduces_tandem_run_on_q2(problems):
     worst_q, worst_u = closed_loop(scenario, qp, rows)
     assert worst_q <= 1e-12 and worst_u <= 1e-12, (worst_q, worst_u)
     # And through the builder, with the obstacle added to the world after
-    # it is built: as many obstacle rows as the file's QP has pairs.
-    pairs = len([r for r in qp.world.distances() if r["other"] == "disc"])
+    # it is built: as many obstacle rows as the file's QP has (one per pair
+    # of its initial world).
+    no_dampers = tandem.QpController(
+        robot,
+        task=tandem.Task("planar_position", gain=2.0),
+        soft_task=True,
+        slack_weight=1e6,
+        joint_limit_dampers={"influence": 0.3, "stopping": 0.05, "gain": 1.0, "q_min": [-np.pi, 0.3], "q_max": [np.pi, 2.8]},
+        obstacles=[tandem.Obstacle.cylinder(1.0, 0.1, [1.5, -0.3, 0.0], name="disc")],
+    )
+    pairs = qp.n_inequalities - no_dampers.n_inequalities
     qp2 = (
         tandem.QpController.builder(robot)
         .task(tandem.Task("planar_position", gain=2.0))
@@ -142,8 +151,11 @@ def test_obstacle_handles(pmm2r):
     ball.set_velocity([0.0, -0.1, 0.0])
     d1 = qp.step(Q0, target).min_distance
     assert d1 < d0
+    # Reports are kept for the pairs within the broad-phase cutoff (0.5 m):
+    # the ball's, not the far cuboid's.
     reports = world.distances()
-    assert {r["other"] for r in reports} == {"ball", "cuboid"}
+    assert {r["other"] for r in reports} == {"ball"}
+    assert all(r["exact"] for r in reports)
     assert min(r["distance"] for r in reports) == pytest.approx(world.min_distance)
     ball.remove()
     assert not ball.alive and len(world) == 1
