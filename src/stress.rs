@@ -502,11 +502,15 @@ impl Checked<'_> {
                 }
             }
             world.update(&self.kin)?;
-            let mut near: Vec<&crate::collision::DistanceReport> =
-                world.reports().iter().filter(|r| r.distance < o.influence).collect();
+            let mut near: Vec<&crate::collision::DistanceReport> = world
+                .reports()
+                .iter()
+                .chain(world.features())
+                .filter(|r| r.distance < o.influence)
+                .collect();
             near.sort_by(|a, b| a.distance.total_cmp(&b.distance));
-            // The QP's rows: max_rows, or one per pair up to the default cap.
-            let k = o.max_rows.unwrap_or(crate::control::MAX_DEFAULT_OBSTACLE_ROWS);
+            // The QP's rows: the k nearest row candidates.
+            let k = o.max_rows.unwrap_or(crate::control::DEFAULT_OBSTACLE_ROWS);
             let covered = near.len() <= k;
             self.step_covered.get_or_insert(covered);
             near.truncate(k);
@@ -687,7 +691,12 @@ pub fn check_run(
     let world = if scenario.obstacles.is_empty() && r.collision().self_pairs.is_empty() {
         None
     } else {
-        Some(CollisionWorld::new(r, scenario.obstacles.clone())?)
+        let mut w = CollisionWorld::new(r, scenario.obstacles.clone())?;
+        if let Some(o) = qp.as_ref().and_then(|s| s.obstacles) {
+            // The QP's row candidates: closest points and manifold points.
+            w.set_feature_reach(o.influence)?;
+        }
+        Some(w)
     };
     let m = scenario.task.dim();
     let clock = std::cell::Cell::new(0.0);

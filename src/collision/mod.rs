@@ -84,12 +84,13 @@
 //! penetrating pair goes through parry's EPA, which allocates.
 
 mod broad_phase;
+mod features;
 mod geometry;
 pub mod perception;
 mod world;
 
 pub use broad_phase::BroadPhaseStats;
-pub use world::CollisionWorld;
+pub use world::{CollisionWorld, PredictedPair};
 
 use nalgebra::Vector3;
 use parry3d_f64::shape::SharedShape;

@@ -8,6 +8,7 @@ use parry3d_f64::query::Contact;
 use parry3d_f64::shape::{Shape, SharedShape};
 
 use super::broad_phase::{BroadPhaseStats, Tree};
+use super::features::{self, FeaturePoint, MAX_FEATURES_PER_PAIR, Manifold};
 use super::geometry::{Geometry, from_vec, gap, to_pose};
 use super::{DistanceReport, MAX_QUERY_DISTANCE, Obstacle, ObstacleId, ObstacleShape, PairTarget, RobotShape};
 use crate::error::{Error, Result};
@@ -116,6 +117,27 @@ pub struct CollisionWorld {
     stats: BroadPhaseStats,
     jp_a: Matrix3xX<f64>,
     jp_b: Matrix3xX<f64>,
+    /// Pairs nearer than this get their manifold points as features (0 =
+    /// none; see [`CollisionWorld::set_feature_reach`]).
+    feature_reach: f64,
+    /// Feature buffers; the first `n_features` are the last update's.
+    features: Vec<DistanceReport>,
+    n_features: usize,
+    manifold: Manifold,
+}
+
+/// A pair's exact distance at a predicted configuration
+/// ([`CollisionWorld::predicted_distance`]), world frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PredictedPair {
+    /// Signed distance, m.
+    pub distance: f64,
+    /// Unit normal from the other shape to the robot body.
+    pub normal: Vector3<f64>,
+    /// Witness point on the robot body.
+    pub point_robot: Vector3<f64>,
+    /// Witness point on the other shape.
+    pub point_other: Vector3<f64>,
 }
 
 impl CollisionWorld {
@@ -226,6 +248,10 @@ impl CollisionWorld {
             stats: BroadPhaseStats::default(),
             jp_a: Matrix3xX::zeros(n_eta),
             jp_b: Matrix3xX::zeros(n_eta),
+            feature_reach: 0.0,
+            features: Vec::new(),
+            n_features: 0,
+            manifold: features::manifold(),
         };
         for o in obstacles {
             world.add(o)?;
@@ -646,31 +672,148 @@ impl CollisionWorld {
     /// alone). Allocation-free.
     pub fn closest_pairs(&self, out: &mut [usize]) -> usize {
         let reports = self.reports();
-        let k = out.len();
-        if k == 0 {
-            return 0;
+        closest(reports.len(), |i| reports[i].distance, out)
+    }
+
+    /// Sets the feature reach (m, ≥ 0; 0 = none, the default): each
+    /// update also gives every pair nearer than it its contact-manifold
+    /// points as [`CollisionWorld::features`] (see the module docs of
+    /// `collision::features` and docs/qp.md#several-rows-per-pair). A
+    /// controller with obstacle dampers sets it to their influence distance.
+    /// Reserves the feature buffers of the pairs the world has now.
+    pub fn set_feature_reach(&mut self, reach: f64) -> Result<()> {
+        if reach.is_nan() || reach < 0.0 {
+            return Err(Error::param(
+                "collision feature reach",
+                format!("must be ≥ 0, got {reach}"),
+            ));
         }
-        if reports.len() <= k {
-            for (i, slot) in out.iter_mut().enumerate().take(reports.len()) {
-                *slot = i;
+        self.feature_reach = reach;
+        if reach > 0.0 {
+            let want = (self.n_pairs() * 2).clamp(2 * MAX_FEATURES_PER_PAIR, RESERVED_REPORTS);
+            while self.features.len() < want {
+                self.features.push(blank_report(self.n_eta));
             }
-            return reports.len();
         }
-        let mut filled = 0;
-        for (i, rep) in reports.iter().enumerate() {
-            let d = rep.distance;
-            if filled == k && d.partial_cmp(&reports[out[k - 1]].distance) != Some(std::cmp::Ordering::Less) {
+        Ok(())
+    }
+
+    /// The feature reach (m).
+    pub fn feature_reach(&self) -> f64 {
+        self.feature_reach
+    }
+
+    /// The features of the last update: for each report nearer than the
+    /// feature reach whose shapes have polygonal features, its other
+    /// contact-manifold points (within the reach, at least
+    /// 1e−4 m from the report's own witness), each with its own witness
+    /// points, the pair's normal and its own rate row `ḋ_k = row·η +
+    /// offset`, where `d_k` is the separation of that witness pair along the
+    /// normal (an upper bound of neither shape's distance: at most the true
+    /// distance of its robot point). In report order.
+    pub fn features(&self) -> &[DistanceReport] {
+        &self.features[..self.n_features]
+    }
+
+    /// The entry `i` of the list of rows' candidates: the reports, then the
+    /// features ([`CollisionWorld::closest_rows`]).
+    pub fn row_entry(&self, i: usize) -> &DistanceReport {
+        let n = self.n_reports;
+        if i < n { &self.reports[i] } else { &self.features[i - n] }
+    }
+
+    /// Number of rows' candidates (reports and features).
+    pub fn n_row_entries(&self) -> usize {
+        self.n_reports + self.n_features
+    }
+
+    /// As [`CollisionWorld::closest_pairs`] over the reports and the
+    /// features together (indices for [`CollisionWorld::row_entry`]): the
+    /// witnesses of `out.len() = k` distance rows. Allocation-free.
+    pub fn closest_rows(&self, out: &mut [usize]) -> usize {
+        closest(self.n_row_entries(), |i| self.row_entry(i).distance, out)
+    }
+
+    /// The exact distance of the pair of `rep` with the robot at the
+    /// kinematics `next` and each obstacle moved by its velocity over `dt`
+    /// (a set as one frame): the pair one step ahead. `None` beyond
+    /// [`MAX_QUERY_DISTANCE`]. Allocation-free for separated pairs.
+    pub fn predicted_distance(
+        &self,
+        next: &Kinematics,
+        rep: &DistanceReport,
+        dt: f64,
+    ) -> Result<Option<PredictedPair>> {
+        let a = rep.robot_body;
+        let pose_a = to_pose(&self.body_pose(next, a));
+        let (contact, margin_b) = match rep.target {
+            PairTarget::Body(b) => {
+                let other = &self.bodies[b];
+                let pose_b = to_pose(&self.body_pose(next, b));
+                (
+                    self.contact_at(
+                        a,
+                        &pose_a,
+                        other.shape.as_ref(),
+                        &pose_b,
+                        other.margin,
+                        MAX_QUERY_DISTANCE,
+                    )?,
+                    other.margin,
+                )
+            }
+            PairTarget::Obstacle(p) => {
+                let e = self.entry(p);
+                let mut pose = e.pose;
+                let v = e.obstacle.velocity * dt;
+                pose.translation += PVec::new(v.x, v.y, v.z);
+                let (c, m) = e
+                    .geometry
+                    .with_element(&e.obstacle.shape, &pose, rep.element, |shape, pose, margin| {
+                        (
+                            self.contact_at(a, &pose_a, shape, pose, margin, MAX_QUERY_DISTANCE),
+                            margin,
+                        )
+                    });
+                (c?, m)
+            }
+        };
+        let Some(c) = contact else {
+            return Ok(None);
+        };
+        let margin_a = self.bodies[a].margin;
+        let normal = from_vec(c.normal1);
+        Ok(Some(PredictedPair {
+            distance: c.dist - margin_a - margin_b,
+            normal,
+            point_robot: from_vec(c.point2) - normal * margin_a,
+            point_other: from_vec(c.point1) + normal * margin_b,
+        }))
+    }
+
+    /// A bound on how far any point of any robot body moves between the
+    /// kinematics `now` and `next` (m): per body, the displacement of its
+    /// frame origin plus the farthest extent of its shape from that origin
+    /// times the rotation angle between the two frames; the largest over
+    /// the bodies.
+    pub fn body_travel(&self, now: &Kinematics, next: &Kinematics) -> f64 {
+        let mut travel: f64 = 0.0;
+        for s in &self.bodies {
+            let (Some(a), Some(b)) = (now.body_frame(s.body), next.body_frame(s.body)) else {
                 continue;
-            }
-            let mut j = filled.min(k - 1);
-            while j > 0 && d < reports[out[j - 1]].distance {
-                out[j] = out[j - 1];
-                j -= 1;
-            }
-            out[j] = i;
-            filled = (filled + 1).min(k);
+            };
+            let shift = (b.translation.vector - a.translation.vector).norm();
+            let angle = a.rotation.rotation_to(&b.rotation).angle();
+            let c = s.sphere.0;
+            let extent = s.offset.translation.vector.norm() + Vector3::new(c.x, c.y, c.z).norm() + s.sphere.1;
+            travel = travel.max(shift + extent * angle);
         }
-        filled
+        travel
+    }
+
+    /// The largest obstacle speed (m/s).
+    pub fn max_obstacle_speed(&self) -> f64 {
+        self.obstacles().map(|o| o.velocity.norm()).fold(0.0, f64::max)
     }
 
     /// What the last update's broad and narrow phases did, and the tree
@@ -834,6 +977,19 @@ impl CollisionWorld {
         margin_b: f64,
         prediction: f64,
     ) -> Result<Option<Contact>> {
+        self.contact_at(b, &self.body_poses[b], shape_b, pose_b, margin_b, prediction)
+    }
+
+    /// As [`CollisionWorld::contact`] with robot body `b` at `pose`.
+    fn contact_at(
+        &self,
+        b: usize,
+        pose: &Pose,
+        shape_b: &dyn Shape,
+        pose_b: &Pose,
+        margin_b: f64,
+        prediction: f64,
+    ) -> Result<Option<Contact>> {
         let body = &self.bodies[b];
         // The other shape goes first: parry 0.31.1's support-map/half-space
         // dispatch passes the relative pose un-inverted when the half-space
@@ -842,7 +998,7 @@ impl CollisionWorld {
         parry3d_f64::query::contact(
             pose_b,
             shape_b,
-            &self.body_poses[b],
+            pose,
             body.shape.as_ref(),
             prediction + body.margin + margin_b,
         )
@@ -919,6 +1075,49 @@ impl CollisionWorld {
         Ok(())
     }
 
+    /// Appends a feature (reusing a buffer): a manifold point of a pair
+    /// with its own witness points and rate row, the pair's normal.
+    #[allow(clippy::too_many_arguments)]
+    fn push_feature(
+        &mut self,
+        kin: &Kinematics,
+        robot_body: usize,
+        target: PairTarget,
+        element: usize,
+        f: &FeaturePoint,
+        n: Vector3<f64>,
+        other_body: Option<usize>,
+        v_o: Vector3<f64>,
+    ) -> Result<()> {
+        if self.n_features == self.features.len() {
+            self.features.push(blank_report(self.n_eta));
+        }
+        let rep = &mut self.features[self.n_features];
+        self.n_features += 1;
+        if rep.row.len() != self.n_eta {
+            rep.row.resize(self.n_eta, 0.0);
+        }
+        rep.robot_body = robot_body;
+        rep.target = target;
+        rep.element = element;
+        rep.distance = f.distance;
+        rep.normal = n;
+        rep.point_robot = from_vec(f.point_robot);
+        rep.point_other = from_vec(f.point_other);
+        rep.offset = -n.dot(&v_o);
+        kin.point_jacobian_into(self.bodies[robot_body].body, &rep.point_robot, &mut self.jp_a)?;
+        for (j, r) in rep.row.iter_mut().enumerate() {
+            *r = n.dot(&self.jp_a.column(j).into_owned());
+        }
+        if let Some(bb) = other_body {
+            kin.point_jacobian_into(self.bodies[bb].body, &rep.point_other, &mut self.jp_b)?;
+            for (j, r) in rep.row.iter_mut().enumerate() {
+                *r -= n.dot(&self.jp_b.column(j).into_owned());
+            }
+        }
+        Ok(())
+    }
+
     fn name_error(&self, e: Error, b: usize, other: String) -> Error {
         match e {
             Error::Collision { reason, .. } => Error::Collision {
@@ -951,6 +1150,10 @@ impl CollisionWorld {
             f64::INFINITY
         };
         let mut min = f64::INFINITY;
+        self.n_features = 0;
+        // Taken out for the pass (an empty manifold allocates nothing) and
+        // put back after it, with its point buffer.
+        let mut manifold = std::mem::replace(&mut self.manifold, Manifold::new());
         for k in 0..self.self_pairs.len() {
             let (a, b) = self.self_pairs[k];
             let g = gap(&self.body_boxes[a], &self.body_boxes[b]);
@@ -969,11 +1172,33 @@ impl CollisionWorld {
                     MAX_QUERY_DISTANCE,
                 )
                 .map_err(|e| self.name_error(e, a, self.bodies[b].name.clone()))?;
+            let mut feats = [FeaturePoint::default(); MAX_FEATURES_PER_PAIR];
+            let mut n_feats = 0;
+            if let Some(c) = contact.as_ref()
+                && c.dist - other.margin - self.bodies[a].margin < self.feature_reach
+            {
+                n_feats = features::manifold_points(
+                    &self.body_poses[b],
+                    other.shape.as_ref(),
+                    other.margin,
+                    &self.body_poses[a],
+                    self.bodies[a].shape.as_ref(),
+                    self.bodies[a].margin,
+                    c,
+                    self.feature_reach,
+                    &mut manifold,
+                    &mut feats,
+                );
+            }
             let exact = self.exact(a, self.bodies[b].margin, contact);
             let d = exact.as_ref().map_or(MAX_QUERY_DISTANCE, |x| x.distance);
             min = min.min(d);
             if d <= reach {
+                let normal = exact.as_ref().map_or(Vector3::z(), |x| x.normal);
                 self.push_report(kin, a, PairTarget::Body(b), 0, exact, Some(b), Vector3::zeros())?;
+                for f in &feats[..n_feats] {
+                    self.push_feature(kin, a, PairTarget::Body(b), 0, f, normal, Some(b), Vector3::zeros())?;
+                }
             }
         }
         for k in 0..self.candidates.len() {
@@ -994,10 +1219,30 @@ impl CollisionWorld {
                 }
             }
             self.stats.exact_queries += 1;
-            let (contact, margin_b) =
+            let mut feats = [FeaturePoint::default(); MAX_FEATURES_PER_PAIR];
+            let (contact, margin_b, n_feats) =
                 e.geometry
                     .with_element(&e.obstacle.shape, &e.pose, element, |shape, pose, margin| {
-                        (self.contact(b, shape, pose, margin, MAX_QUERY_DISTANCE), margin)
+                        let contact = self.contact(b, shape, pose, margin, MAX_QUERY_DISTANCE);
+                        let body = &self.bodies[b];
+                        let mut n = 0;
+                        if let Ok(Some(c)) = contact.as_ref()
+                            && c.dist - margin - body.margin < self.feature_reach
+                        {
+                            n = features::manifold_points(
+                                pose,
+                                shape,
+                                margin,
+                                &self.body_poses[b],
+                                body.shape.as_ref(),
+                                body.margin,
+                                c,
+                                self.feature_reach,
+                                &mut manifold,
+                                &mut feats,
+                            );
+                        }
+                        (contact, margin, n)
                     });
             let contact = contact.map_err(|err| self.name_error(err, b, e.obstacle.name.clone()))?;
             let v_o = e.obstacle.velocity;
@@ -1005,17 +1250,15 @@ impl CollisionWorld {
             let d = exact.as_ref().map_or(MAX_QUERY_DISTANCE, |x| x.distance);
             self.body_best[b] = self.body_best[b].min(d);
             if d <= reach {
-                self.push_report(
-                    kin,
-                    b,
-                    PairTarget::Obstacle(c.position as usize),
-                    element,
-                    exact,
-                    None,
-                    v_o,
-                )?;
+                let normal = exact.as_ref().map_or(Vector3::z(), |x| x.normal);
+                let target = PairTarget::Obstacle(c.position as usize);
+                self.push_report(kin, b, target, element, exact, None, v_o)?;
+                for f in &feats[..n_feats] {
+                    self.push_feature(kin, b, target, element, f, normal, None, v_o)?;
+                }
             }
         }
+        self.manifold = manifold;
         for b in 0..self.bodies.len() {
             if self.exact_min && self.body_lower[b] < self.body_best[b] {
                 if let Some(d) = self.nearest(b, self.body_best[b]) {
@@ -1112,6 +1355,37 @@ impl CollisionWorld {
 fn local_sphere(shape: &SharedShape, margin: f64) -> (PVec, f64) {
     let b = shape.compute_local_bounding_sphere();
     (b.center(), b.radius() + margin)
+}
+
+/// The indices `0..n` of the `out.len() = k` smallest `distance(i)`,
+/// written to the front of `out` (returns how many): all of them in order
+/// when n ≤ k, else the k smallest, nearest first, ties in index order.
+fn closest(n: usize, distance: impl Fn(usize) -> f64, out: &mut [usize]) -> usize {
+    let k = out.len();
+    if k == 0 {
+        return 0;
+    }
+    if n <= k {
+        for (i, slot) in out.iter_mut().enumerate().take(n) {
+            *slot = i;
+        }
+        return n;
+    }
+    let mut filled = 0;
+    for i in 0..n {
+        let d = distance(i);
+        if filled == k && d.partial_cmp(&distance(out[k - 1])) != Some(std::cmp::Ordering::Less) {
+            continue;
+        }
+        let mut j = filled.min(k - 1);
+        while j > 0 && d < distance(out[j - 1]) {
+            out[j] = out[j - 1];
+            j -= 1;
+        }
+        out[j] = i;
+        filled = (filled + 1).min(k);
+    }
+    filled
 }
 
 /// A report buffer before its first use.

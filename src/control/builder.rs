@@ -29,8 +29,8 @@ use super::contract::{Priorities, QpLimit, QpTask};
 use super::decomposed::{DecomposedController, DecomposedSettings, HeadingLaw};
 use super::pinv::{PinvController, PinvSettings, PseudoInverse};
 use super::qp::{
-    AccelerationLimit, Backend, JointLimitDamper, ObstacleDamper, QpController, QpSettings, SolverSettings,
-    StuckDetection, VelocityBounds, WheelSpeedLimits,
+    AccelerationLimit, Backend, JointLimitDamper, NextStepCheck, ObstacleDamper, QpController, QpSettings,
+    SolverSettings, StuckDetection, VelocityBounds, WheelSpeedLimits,
 };
 use super::transverse::{FeasibleTracker, PlatformTracker, TransverseFunction, TransverseFunctionController};
 use crate::collision::Obstacle;
@@ -286,6 +286,22 @@ impl QpBuilder<'_> {
     /// period, s).
     pub fn acceleration_limit(mut self, max: Vec<f64>, period: f64) -> Self {
         self.settings.acceleration = Some(AccelerationLimit { max, period });
+        self
+    }
+
+    /// The control period dt (s, > 0) at which the commands are applied:
+    /// turns on the next-step distance check with its default tolerance
+    /// and rounds ([`NextStepCheck`]; it acts with obstacle dampers). Without
+    /// it, `solved` promises the rows, not the distance after the step.
+    pub fn control_period(mut self, period: f64) -> Self {
+        self.settings.next_step = Some(NextStepCheck::new(period));
+        self
+    }
+
+    /// The next-step distance check's settings, or `None` to turn it off
+    /// (see [`QpBuilder::control_period`]).
+    pub fn next_step_check(mut self, check: Option<NextStepCheck>) -> Self {
+        self.settings.next_step = check;
         self
     }
 

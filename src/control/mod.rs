@@ -29,9 +29,9 @@ pub use qp::certificate::{Certificate, primal_residual};
 pub use decomposed::{DecomposedController, DecomposedSettings, HeadingLaw, PlatformPlanner};
 pub use pinv::{PinvController, PinvSettings, PseudoInverse, SINGULAR_FALLBACK_MU};
 pub use qp::{
-    AccelerationLimit, Backend, ClarabelProblem, DEFAULT_OBSTACLE_ROWS, JointLimitDamper, MAX_DEFAULT_OBSTACLE_ROWS,
-    ObstacleDamper, QpController, QpSettings, SolvedBy, SolverSettings, StuckDetection, VelocityBounds,
-    WheelSpeedLimits,
+    AccelerationLimit, Backend, ClarabelProblem, DEFAULT_OBSTACLE_ROWS, JointLimitDamper, NextStepCheck,
+    ObstacleDamper, PREDICTION_ROWS, QpController, QpSettings, SolvedBy, SolverSettings, StuckDetection,
+    VelocityBounds, WheelSpeedLimits,
 };
 pub use tracking::{EXACT_DISTANCE_REACH, Tracking};
 
@@ -64,6 +64,14 @@ pub enum ControlStatus {
     Solved,
     /// Every row of the QP holds, but optimality could not be certified.
     Feasible,
+    /// The QP's rows hold (the command is its minimiser, or feasible), but
+    /// the next-step distance check ([`NextStepCheck`]) found a pair that
+    /// ends the step below `min(d_s − tol, d)` even after its re-solves:
+    /// the distance promise is not proved for this step.
+    DistanceUnproved {
+        /// Worst predicted shortfall below the required distance, m (> 0).
+        shortfall: f64,
+    },
     /// The QP could not be solved; the command comes from a fallback.
     FellBack {
         /// What produced the command.
@@ -165,6 +173,9 @@ impl std::fmt::Display for ControlStatus {
                 write!(f, ")")
             }
             ControlStatus::Damped { mu2 } => write!(f, "damped (μ² = {mu2:e})"),
+            ControlStatus::DistanceUnproved { shortfall } => {
+                write!(f, "{} (predicted shortfall {shortfall:.3e} m)", self.name())
+            }
             other => f.write_str(other.name()),
         }
     }
@@ -186,6 +197,10 @@ pub struct RowKinds {
     /// Rows of the limits added through the contract
     /// ([`QpBuilder::add_limit`]).
     pub user: bool,
+    /// The distance the obstacle rows stand for, after the step: the
+    /// next-step check ([`NextStepCheck`]) predicts a pair below
+    /// `min(d_s − tol, d)`.
+    pub distance: bool,
 }
 
 impl RowKinds {
@@ -204,6 +219,7 @@ impl RowKinds {
             (self.joint_limits, "joint_limits"),
             (self.obstacles, "obstacles"),
             (self.user, "user"),
+            (self.distance, "distance"),
         ] {
             if set {
                 v.push(name);
@@ -258,6 +274,7 @@ impl ControlStatus {
             ControlStatus::SafeStop => "safe_stop",
             ControlStatus::Solved => "solved",
             ControlStatus::Feasible => "feasible_uncertified",
+            ControlStatus::DistanceUnproved { .. } => "distance_unproved",
             ControlStatus::FellBack { fallback, .. } => match fallback {
                 Fallback::SoftTask => "fallback_soft_task",
                 Fallback::NoAccelerationLimit => "fallback_no_acceleration_limit",
@@ -301,6 +318,17 @@ pub struct Diagnostics {
     /// while constraints bind (see [`StuckDetection`]); always false for the
     /// other laws.
     pub stuck: bool,
+    /// QP with the next-step check: the least predicted margin
+    /// `d⁺ − min(d_s − tol, d)` over the pairs it measured (m; ≥ 0 when the
+    /// distance promise is proved for the step); `None` without a check or
+    /// when no pair was near enough to be measured.
+    pub next_step_margin: Option<f64>,
+    /// QP: re-solves the next-step check made this cycle.
+    pub next_step_rounds: usize,
+    /// QP: row candidates (pairs' closest points and manifold points)
+    /// within the influence distance that got no obstacle row this cycle
+    /// (more than [`ObstacleDamper::max_rows`] were near).
+    pub rowless: usize,
 }
 
 /// The output of a control cycle.

@@ -106,6 +106,9 @@ impl Tracking {
             solver_iterations: None,
             certificate: None,
             stuck: false,
+            next_step_margin: None,
+            next_step_rounds: 0,
+            rowless: 0,
         }
     }
 

@@ -634,7 +634,10 @@ impl QpConfig {
             .task(parts.task.clone())
             .criteria(parts.criteria.to_vec())
             .obstacles(parts.obstacles.to_vec())
-            .soft_task(self.task.unwrap_or_default() == TaskMode::Soft);
+            .soft_task(self.task.unwrap_or_default() == TaskMode::Soft)
+            // simulation.dt is the control period: the next-step distance
+            // check integrates each command over it.
+            .control_period(parts.dt);
         if let Some(w) = self.slack_weight {
             b = b.slack_weight(w);
         }

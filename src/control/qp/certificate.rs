@@ -45,6 +45,11 @@ pub struct Certificate {
     pub stationarity: f64,
     /// Largest multiplier × slack product, relative.
     pub complementarity: f64,
+    /// Worst shortfall of the next-step distance check (m, ≥ 0; 0 when
+    /// the check holds or did not run): how far the command's predicted
+    /// step ends below `min(d_s − tol, d)` (see
+    /// [`crate::control::NextStepCheck`]).
+    pub distance: f64,
 }
 
 impl Certificate {
@@ -79,6 +84,7 @@ impl Certificate {
             dual: self.dual.max(other.dual),
             stationarity: self.stationarity.max(other.stationarity),
             complementarity: self.complementarity.max(other.complementarity),
+            distance: self.distance.max(other.distance),
         }
     }
 
@@ -154,6 +160,7 @@ impl Certificate {
             dual: fix(l_neg / (1.0 + l_inf)),
             stationarity: fix(stationarity),
             complementarity: fix(comp / (1.0 + l_inf)),
+            distance: 0.0,
         }
     }
 }

@@ -77,13 +77,14 @@ pub mod active_set;
 mod backend;
 pub mod certificate;
 mod fallback;
+mod next_step;
 mod rows;
 mod settings;
 
 pub use backend::ClarabelProblem;
 pub use settings::{
-    AccelerationLimit, Backend, DEFAULT_OBSTACLE_ROWS, JointLimitDamper, MAX_DEFAULT_OBSTACLE_ROWS, ObstacleDamper,
-    QpSettings, SolverSettings, StuckDetection, VelocityBounds, WheelSpeedLimits,
+    AccelerationLimit, Backend, DEFAULT_OBSTACLE_ROWS, JointLimitDamper, NextStepCheck, ObstacleDamper,
+    PREDICTION_ROWS, QpSettings, SolverSettings, StuckDetection, VelocityBounds, WheelSpeedLimits,
 };
 
 use backend::{Problem, build_problem, status_of};
@@ -239,6 +240,11 @@ pub struct QpController {
     u2: Vec<f64>,
     nu2: Vec<f64>,
     lambda2: Vec<f64>,
+    /// The next-step check's memory (with obstacle dampers and a period).
+    next: Option<next_step::NextStep>,
+    /// Row candidates within the influence distance left without a row at
+    /// the last cycle.
+    rowless: usize,
 }
 
 impl QpController {
@@ -283,14 +289,16 @@ impl QpController {
                 ));
             }
         }
-        let tr = Tracking::new(
+        let mut tr = Tracking::new(
             robot,
             task,
             criteria,
             obstacles,
             settings.obstacles.map(|o| o.influence),
         )?;
-        let world = &tr.world;
+        if let Some(o) = &settings.obstacles {
+            tr.world.set_feature_reach(o.influence)?;
+        }
         let (m, n_eta, n_u) = (tr.task.dim(), robot.n_eta(), robot.n_u());
         let dm = robot.platform().mobility();
         // Row layout (fixed). A joint (or steering) damper shares the box row
@@ -330,14 +338,19 @@ impl QpController {
                 rows.push(Row::Wheel { w, upper: false });
             }
         }
-        let n_pairs = world.reports().len();
+        let mut n_obstacle_rows = 0;
+        let mut prediction_row0 = 0;
         if let Some(o) = &settings.obstacles {
-            let n = o.max_rows.unwrap_or(if n_pairs > 0 {
-                n_pairs.min(MAX_DEFAULT_OBSTACLE_ROWS)
+            n_obstacle_rows = o.max_rows.unwrap_or(DEFAULT_OBSTACLE_ROWS);
+            // The next-step check's rows follow the k obstacle rows, as
+            // obstacle rows without a pair of their own.
+            let extra = if settings.next_step.is_some() {
+                PREDICTION_ROWS
             } else {
-                DEFAULT_OBSTACLE_ROWS
-            });
-            rows.extend((0..n).map(|slot| Row::Obstacle { slot }));
+                0
+            };
+            prediction_row0 = rows.len() + n_obstacle_rows;
+            rows.extend((0..n_obstacle_rows + extra).map(|slot| Row::Obstacle { slot }));
         }
         let mut limit_rows = Vec::with_capacity(limits.len());
         for (l, limit) in limits.iter().enumerate() {
@@ -345,7 +358,6 @@ impl QpController {
             rows.extend((0..limit.rows()).map(|_| Row::User { limit: l }));
         }
         let n_in = rows.len();
-        let n_obstacle_rows = rows.iter().filter(|r| matches!(r, Row::Obstacle { .. })).count();
         let dense_cost = !tasks.is_empty();
         let primary = build_problem(settings.soft_task, dense_cost, &settings, &rows, m, n_u, n_eta, dm)?;
         let soft = if settings.soft_task {
@@ -411,6 +423,9 @@ impl QpController {
             wheel_rates: vec![0.0; n_wheels],
             wheel_unit: vec![0.0; dm],
             pair_order: vec![0; n_obstacle_rows],
+            next: (settings.obstacles.is_some() && settings.next_step.is_some())
+                .then(|| next_step::NextStep::new(robot, prediction_row0, n_in, m)),
+            rowless: 0,
             pairs_filled: 0,
             gram: None,
             u_alt: vec![0.0; n_u],
@@ -899,6 +914,7 @@ impl QpController {
                 }
             }
         };
+        let status = self.check_next_step(status)?;
         self.max_violation = self.check_rows();
         let bound = self.binding_rows > 0 || matches!(status, ControlStatus::FellBack { .. });
         self.cmd.status = status;
@@ -907,7 +923,11 @@ impl QpController {
         self.cmd.diagnostics.stuck = self.stuck(error, bound);
         self.pending.get_or_insert((error, bound));
         self.cmd.diagnostics.solver_iterations = self.clarabel_called.then_some(self.iterations);
+        self.certificate.distance = self.next_step_shortfall().max(0.0);
         self.cmd.diagnostics.certificate = certified.then_some(self.certificate);
+        self.cmd.diagnostics.next_step_margin = self.next_step_margin();
+        self.cmd.diagnostics.next_step_rounds = self.next_step_rounds();
+        self.cmd.diagnostics.rowless = self.rowless;
         Ok(())
     }
 }

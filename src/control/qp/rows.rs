@@ -39,7 +39,19 @@ impl QpController {
         // The pairs of the k obstacle rows: the world's reports (the pairs
         // within its cutoff) in order when there are at most k, else the k
         // closest, nearest first (no allocation whatever the world's size).
-        self.pairs_filled = self.tr.world.closest_pairs(&mut self.pair_order);
+        self.pairs_filled = self.tr.world.closest_rows(&mut self.pair_order);
+        self.rowless = 0;
+        if let Some(o) = &self.settings.obstacles {
+            let world = &self.tr.world;
+            let within = (0..world.n_row_entries())
+                .filter(|&i| world.row_entry(i).distance < o.influence)
+                .count();
+            let rowed = self.pair_order[..self.pairs_filled]
+                .iter()
+                .filter(|&&i| world.row_entry(i).distance < o.influence)
+                .count();
+            self.rowless = within - rowed;
+        }
         for (r, row) in self.rows.iter().enumerate() {
             let g = &mut self.g[r * n_u..(r + 1) * n_u];
             match *row {
@@ -123,7 +135,7 @@ impl QpController {
                         self.h_free[r] = 1.0;
                         continue;
                     };
-                    let rep = &self.tr.world.reports()[pair];
+                    let rep = self.tr.world.row_entry(pair);
                     self.damper_tight[r] = rep.distance < o.influence;
                     if rep.distance < o.influence {
                         for (gc, rc) in g.iter_mut().zip(&rep.row).take(n_eta) {
@@ -139,6 +151,7 @@ impl QpController {
                 }
             }
         }
+        self.clear_prediction_rows();
         let ctx = CycleContext {
             robot: self.tr.kin.robot(),
             q: self.tr.kin.q(),

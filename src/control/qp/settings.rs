@@ -5,14 +5,15 @@
 use crate::error::{Error, Result};
 use crate::model::MobileManipulator;
 
-/// Obstacle rows of a QP whose world has no pair at construction and whose
-/// [`ObstacleDamper::max_rows`] is not set.
-pub const DEFAULT_OBSTACLE_ROWS: usize = 16;
+/// Obstacle rows k of a QP whose [`ObstacleDamper::max_rows`] is not set,
+/// whatever its world holds at construction (see
+/// docs/qp.md#how-many-obstacle-rows).
+pub const DEFAULT_OBSTACLE_ROWS: usize = 32;
 
-/// Most obstacle rows a QP gets when [`ObstacleDamper::max_rows`] is not
-/// set, however many pairs its initial world has (a world of thousands of
-/// obstacles would otherwise give thousands of rows, nearly all inactive).
-pub const MAX_DEFAULT_OBSTACLE_ROWS: usize = 64;
+/// Rows kept for the next-step distance check's corrections
+/// ([`NextStepCheck`]), after the k obstacle rows: inactive (`0 ≤ 1`) unless
+/// a round fills them.
+pub const PREDICTION_ROWS: usize = 8;
 
 /// Which solver answers the QP each cycle (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -117,16 +118,58 @@ pub struct ObstacleDamper {
     /// Gain ξ, 1/s.
     pub gain: f64,
     /// Number k of obstacle rows, fixed for the controller's life (the QP's
-    /// pattern never changes as obstacles come and go). Each cycle fills
-    /// them with the k pairs of smallest distance (a pair is only left out
-    /// while k closer pairs exist); rows without a pair are inactive
-    /// (`0 ≤ 1`). `None`: as many rows as the world has pairs at
-    /// construction, at most [`MAX_DEFAULT_OBSTACLE_ROWS`], or
-    /// [`DEFAULT_OBSTACLE_ROWS`] when it has none. While
-    /// more than k pairs are within the influence distance, the pairs beyond
-    /// the k closest have no row, and the stopping distance is not promised
-    /// for them.
+    /// pattern never changes as obstacles come and go); `None`:
+    /// [`DEFAULT_OBSTACLE_ROWS`], whatever the world holds at construction.
+    /// Each cycle fills them with the k row candidates of smallest distance —
+    /// the pairs' closest points and their other contact-manifold points
+    /// ([`crate::collision::CollisionWorld::closest_rows`]); rows without a
+    /// candidate are inactive (`0 ≤ 1`). Candidates within the influence
+    /// distance left without a row are counted in
+    /// [`crate::control::Diagnostics::rowless`] (and `tandem run` warns):
+    /// the stopping distance is not promised for them, and the next-step
+    /// check ([`NextStepCheck`]) still measures their pairs.
     pub max_rows: Option<usize>,
+}
+
+/// The next-step distance check of every command the QP answers
+/// (docs/qp.md#the-next-step-distance-check). With obstacle dampers, the
+/// command is integrated over one control period (zero-order hold: the
+/// exact kinematic step, [`crate::model::MobileManipulator::integrate`]),
+/// every pair that could lose distance in that step is evaluated exactly
+/// at the predicted configuration (moving obstacles moved by their velocity
+/// over the period), and each must end at or above
+/// `min(d_s − tolerance, d)`, d its distance now. Where one does not, its
+/// predicted witness becomes a row (linearised at the command, in one of
+/// the [`PREDICTION_ROWS`]) and the QP is solved again, at most `rounds`
+/// times; a command that still fails is reported as
+/// [`crate::control::ControlStatus::DistanceUnproved`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NextStepCheck {
+    /// Control period dt, s (> 0).
+    pub period: f64,
+    /// Tolerance on the predicted distance, m (≥ 0; default
+    /// [`NextStepCheck::DEFAULT_TOLERANCE`]).
+    pub tolerance: f64,
+    /// Re-solves with corrected rows before the command is reported
+    /// unproved (default [`NextStepCheck::DEFAULT_ROUNDS`]).
+    pub rounds: usize,
+}
+
+impl NextStepCheck {
+    /// 0.1 mm.
+    pub const DEFAULT_TOLERANCE: f64 = 1e-4;
+    /// Three re-solves.
+    pub const DEFAULT_ROUNDS: usize = 3;
+
+    /// The check for a control period (s), with the default tolerance and
+    /// rounds.
+    pub fn new(period: f64) -> Self {
+        NextStepCheck {
+            period,
+            tolerance: Self::DEFAULT_TOLERANCE,
+            rounds: Self::DEFAULT_ROUNDS,
+        }
+    }
 }
 
 /// Acceleration limits relative to the previous command:
@@ -159,6 +202,10 @@ pub struct QpSettings {
     pub obstacles: Option<ObstacleDamper>,
     /// Acceleration limits.
     pub acceleration: Option<AccelerationLimit>,
+    /// The next-step distance check (needs obstacle dampers to act; `None`:
+    /// off, and `solved` then promises the rows, not the distance after the
+    /// step).
+    pub next_step: Option<NextStepCheck>,
     /// Clarabel settings.
     pub solver: SolverSettings,
     /// Damping μ of the pseudo-inverse fallback.
@@ -223,6 +270,7 @@ impl QpSettings {
             joint_limits: None,
             obstacles: None,
             acceleration: None,
+            next_step: None,
             solver: SolverSettings::default(),
             fallback_damping: 0.05,
             stuck: StuckDetection::default(),
@@ -317,6 +365,15 @@ impl QpSettings {
                 pos("controller.acceleration_max", *v)?;
             }
             pos("controller.acceleration period", a.period)?;
+        }
+        if let Some(n) = &self.next_step {
+            pos("controller.next_step.period (simulation.dt)", n.period)?;
+            if !(n.tolerance.is_finite() && n.tolerance >= 0.0) {
+                return Err(Error::param(
+                    "controller.next_step.tolerance",
+                    format!("must be ≥ 0 and finite, got {}", n.tolerance),
+                ));
+            }
         }
         let st = &self.stuck;
         if st.window == 0 {
