@@ -245,7 +245,7 @@ fn obstacles_added_moved_and_removed_during_a_run_are_followed_with_a_fixed_patt
 }
 
 #[test]
-fn an_empty_world_with_dampers_has_the_default_number_of_obstacle_rows() {
+fn the_number_of_obstacle_rows_does_not_depend_on_the_world_at_build() {
     let robot = load_robot("pmm2r").unwrap();
     let plain = QpController::builder(&robot).task(planar_task()).build().unwrap();
     let with = QpController::builder(&robot)
@@ -261,7 +261,18 @@ fn an_empty_world_with_dampers_has_the_default_number_of_obstacle_rows() {
         .build()
         .unwrap();
     assert_eq!(capped.n_inequalities(), plain.n_inequalities() + 3);
-    // Many pairs at construction: one row per pair, up to the cap.
+    // With the next-step check, its correction rows follow.
+    let checked = QpController::builder(&robot)
+        .task(planar_task())
+        .obstacle_dampers(0.3, 0.1, 1.0)
+        .control_period(0.01)
+        .build()
+        .unwrap();
+    assert_eq!(
+        checked.n_inequalities(),
+        plain.n_inequalities() + DEFAULT_OBSTACLE_ROWS + tandem::control::PREDICTION_ROWS
+    );
+    // Few or many pairs at construction: the same k rows.
     let balls = |n: usize| -> Vec<Obstacle> {
         (0..n)
             .map(|i| {
@@ -273,24 +284,15 @@ fn an_empty_world_with_dampers_has_the_default_number_of_obstacle_rows() {
             })
             .collect()
     };
-    let few = QpController::builder(&robot)
-        .task(planar_task())
-        .obstacles(balls(2))
-        .obstacle_dampers(0.3, 0.1, 1.0)
-        .build()
-        .unwrap();
-    assert_eq!(few.n_inequalities(), plain.n_inequalities() + few.world().n_pairs());
-    let many = QpController::builder(&robot)
-        .task(planar_task())
-        .obstacles(balls(40))
-        .obstacle_dampers(0.3, 0.1, 1.0)
-        .build()
-        .unwrap();
-    assert!(many.world().n_pairs() > tandem::control::MAX_DEFAULT_OBSTACLE_ROWS);
-    assert_eq!(
-        many.n_inequalities(),
-        plain.n_inequalities() + tandem::control::MAX_DEFAULT_OBSTACLE_ROWS
-    );
+    for n in [2, 40] {
+        let qp = QpController::builder(&robot)
+            .task(planar_task())
+            .obstacles(balls(n))
+            .obstacle_dampers(0.3, 0.1, 1.0)
+            .build()
+            .unwrap();
+        assert_eq!(qp.n_inequalities(), plain.n_inequalities() + DEFAULT_OBSTACLE_ROWS, "{n} balls");
+    }
 }
 
 #[test]

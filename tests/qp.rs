@@ -988,11 +988,18 @@ fn capped_obstacle_rows_take_the_closest_pairs() {
     for (q, target) in b.states.clone().into_iter().zip(b.targets.clone()) {
         b.qp.control(&q, &target).unwrap();
         let (g, h) = b.qp.inequalities();
-        let reports = b.qp.tracking().world().reports();
-        let mut d: Vec<f64> = reports.iter().map(|r| r.distance).collect();
+        // The row candidates: the pairs' closest points and their manifold
+        // points.
+        let world = b.qp.tracking().world();
+        let mut d: Vec<f64> = world
+            .reports()
+            .iter()
+            .chain(world.features())
+            .map(|r| r.distance)
+            .collect();
         d.sort_by(f64::total_cmp);
         // The rows that are active (h ≠ 1, the inactive value) correspond to
-        // the pairs within d_i = 0.3 m, up to 8 of them. (An active row may
+        // the candidates within d_i = 0.3 m, up to 8 of them. (An active row may
         // have zero coefficients: two bodies rigid with each other.)
         let active = (18..26).filter(|&r| h[r] != 1.0).count();
         assert!(
