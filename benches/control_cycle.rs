@@ -29,9 +29,10 @@ fn control_cycle(c: &mut Criterion) {
     }
     cases.push(("frankie", 10, StateSet::Saturated));
     cases.push(("frankie", 10, StateSet::Loop));
+    cases.push(("frankie", 2, StateSet::BoxFace));
     for (name, n, set) in cases {
         let r = robot(name);
-        let n_states = if set == StateSet::Loop { 400 } else { 64 };
+        let n_states = if set.is_loop() { 400 } else { 64 };
         let mut b = cycle_bench(&r, n, n_states, 42, set).unwrap();
         let suffix = match set {
             StateSet::Tracking => format!("{n}_obstacles"),

@@ -8,7 +8,7 @@
 //! robot's velocity bounds, joint-limit dampers (ρ_i = 0.2, ρ_s = 0.02) and
 //! obstacle dampers (d_i = 0.3 m, d_s = 0.05 m, the 8 closest pairs).
 //!
-//! Two state sets ([`StateSet`]):
+//! The state sets ([`StateSet`]):
 //! * **tracking** — what a control loop sees: a collision-free nominal
 //!   configuration whose EE pose is the reference, obstacles placed 0.08 to
 //!   0.5 m from the robot (so that some dampers are active), and states
@@ -18,6 +18,12 @@
 //!   reference pose from yet another one (task errors of metres, so the
 //!   velocity bounds bind in almost every state), obstacles on a ring of
 //!   0.8–2 m around the origin, penetration allowed.
+//! * **box_face** — as loop, but against two cuboid tables (0.8 × 1.0 m)
+//!   placed by the platform at the nominal configuration, one 0.08 m ahead
+//!   of it and turned by 0.2 rad, one 0.1 m beside it, and a reference that
+//!   moves the EE 1.5 m towards the nearer and back: a box platform face to
+//!   face with a table, the manifold rows and the next-step check at work
+//!   (16 obstacle rows).
 //! * **loop** — consecutive states of a closed-loop run, replayed in order
 //!   with their times: the tracking set's nominal configuration and
 //!   obstacles, and a reference that moves the EE 0.5 m towards the obstacle
@@ -125,6 +131,8 @@ pub enum StateSet {
     Saturated,
     /// Consecutive states of a closed-loop run towards an obstacle.
     Loop,
+    /// As [`StateSet::Loop`], against two cuboid tables by the platform.
+    BoxFace,
 }
 
 /// Control period of the `loop` state set, s.
@@ -137,7 +145,13 @@ impl StateSet {
             StateSet::Tracking => "tracking",
             StateSet::Saturated => "saturated",
             StateSet::Loop => "loop",
+            StateSet::BoxFace => "box_face",
         }
+    }
+
+    /// The states are consecutive states of a closed-loop run.
+    pub fn is_loop(self) -> bool {
+        matches!(self, StateSet::Loop | StateSet::BoxFace)
     }
 }
 
@@ -291,6 +305,35 @@ pub fn cycle_bench(
             let states = (0..n_states).map(|_| random_configuration(robot, &mut rng)).collect();
             (nominal, obstacles, states)
         }
+        StateSet::BoxFace => {
+            // Two tables by the platform at the nominal configuration: one
+            // 0.08 m ahead of it, face to face but turned by 0.2 rad, one
+            // 0.1 m beside it.
+            let nominal = random_configuration(robot, &mut rng);
+            kin.update(&nominal)?;
+            let p = *kin.platform_pose();
+            let (hx, hy) = match robot.collision().platform {
+                Some(crate::model::PlatformShape::Box { half_extents, .. }) => (half_extents.x, half_extents.y),
+                Some(crate::model::PlatformShape::Cylinder { radius, .. }) => (radius, radius),
+                None => (0.3, 0.3),
+            };
+            let yaw = p.rotation.euler_angles().2;
+            let table = |name: &str, along: f64, across: f64, turn: f64| {
+                let c = p.translation.vector + p.rotation * Vector3::new(along, across, 0.0);
+                Obstacle::new(
+                    name,
+                    ObstacleShape::Cuboid {
+                        half_extents: [0.4, 0.5, 0.36],
+                    },
+                    crate::math::transform_from_xyz_rpy([c.x, c.y, 0.36], [0.0, 0.0, yaw + turn]),
+                )
+            };
+            let obstacles = vec![
+                table("table_ahead", hx + 0.08 + 0.4, 0.0, 0.2),
+                table("table_beside", 0.0, hy + 0.1 + 0.5, 0.0),
+            ];
+            (nominal, obstacles, Vec::new())
+        }
         StateSet::Tracking | StateSet::Loop => {
             // Obstacles are placed relative to the nominal configuration;
             // only robot–obstacle pairs are checked (self-collision pairs
@@ -367,7 +410,7 @@ pub fn cycle_bench(
     let ee = *kin.ee_pose();
     let start = ee.translation.vector;
     let position = match set {
-        StateSet::Loop => {
+        StateSet::Loop | StateSet::BoxFace => {
             // Towards the obstacle nearest to the EE among the near ones (in
             // the plane for a planar robot), 0.5 m, and back.
             let mut dir = obstacles
@@ -381,8 +424,10 @@ pub fn cycle_bench(
             }
             let dir = dir.try_normalize(1e-9).unwrap_or_else(|| Vector3::new(1.0, 0.0, 0.0));
             let half = 0.5 * n_states.max(2) as f64 * LOOP_PERIOD;
+            // Against the tables, far enough to bring the platform to them.
+            let reach = if set == StateSet::BoxFace { 1.5 } else { 0.5 };
             PositionPath::Waypoints {
-                points: vec![start, start + 0.5 * dir, start],
+                points: vec![start, start + reach * dir, start],
                 times: vec![0.0, half, 2.0 * half],
                 time_law: crate::trajectory::TimeLaw::Quintic,
             }
@@ -400,16 +445,19 @@ pub fn cycle_bench(
     let mut settings = QpSettings::for_robot(robot);
     settings.soft_task = true;
     settings.joint_limits = Some(QpSettings::joint_damper(robot, 0.2, 0.02, 1.0));
-    if n_obstacles > 0 {
+    // The next-step distance check at the loop's period, as a control loop
+    // runs it.
+    settings.next_step = Some(crate::control::NextStepCheck::new(LOOP_PERIOD));
+    if n_obstacles > 0 || set == StateSet::BoxFace {
         settings.obstacles = Some(ObstacleDamper {
             influence: 0.3,
             stopping: 0.05,
             gain: 1.0,
-            max_rows: Some(8),
+            max_rows: Some(if set == StateSet::BoxFace { 16 } else { 8 }),
         });
     }
     let mut qp = QpController::new(robot, task.clone(), vec![], obstacles.clone(), settings.clone())?;
-    let (states, times) = if set == StateSet::Loop {
+    let (states, times) = if set.is_loop() {
         // The closed-loop run of the benchmark's QP. (It keeps the last
         // cycle's active set as its first guess; every command it returns
         // is the QP's solution whatever the guess.)

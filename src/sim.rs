@@ -157,6 +157,9 @@ pub struct LogRow {
     pub stuck: bool,
     /// Wall time of the control cycle at this step, µs.
     pub cycle_us: f64,
+    /// QP: row candidates within the influence distance that got no
+    /// obstacle row ([`crate::control::Diagnostics::rowless`]).
+    pub rowless: usize,
 }
 
 /// Evaluates the logged quantities of a state independently of the controller.
@@ -429,6 +432,7 @@ fn simulate_impl(
             },
             stuck: diagnostics.stuck,
             cycle_us,
+            rowless: diagnostics.rowless,
         };
         if let Err(e) = monitor.fill(&q, t, &target, &mut row) {
             return Ok(SimOutcome { rows, error: Some(e) });
@@ -621,6 +625,11 @@ pub struct Summary {
     /// The time from which the controller reported stuck at every step to
     /// the end of the run (null when the last step is not stuck), s.
     pub stuck_since: Option<f64>,
+    /// QP: steps at which row candidates within the influence distance got
+    /// no obstacle row, and the largest number left without one.
+    pub rowless_steps: usize,
+    /// See `rowless_steps`.
+    pub rowless_max: usize,
     /// Final configuration.
     pub final_q: Vec<f64>,
     /// Why the run stopped early or failed (null when it completed).
@@ -735,6 +744,8 @@ pub struct SummaryAccumulator {
     unmet_rows: BTreeMap<String, usize>,
     stuck_steps: usize,
     stuck_since: Option<f64>,
+    rowless_steps: usize,
+    rowless_max: usize,
     final_q: Vec<f64>,
 }
 
@@ -762,12 +773,18 @@ impl SummaryAccumulator {
             unmet_rows: BTreeMap::new(),
             stuck_steps: 0,
             stuck_since: None,
+            rowless_steps: 0,
+            rowless_max: 0,
             final_q: Vec::new(),
         }
     }
 
     /// Adds one logged row.
     pub fn push(&mut self, r: &LogRow) {
+        if r.rowless > 0 {
+            self.rowless_steps += 1;
+            self.rowless_max = self.rowless_max.max(r.rowless);
+        }
         self.steps += 1;
         self.last_t = r.t;
         self.error_max = nan_max(self.error_max, r.error_norm);
@@ -850,6 +867,8 @@ impl SummaryAccumulator {
             unmet_rows: self.unmet_rows.clone(),
             stuck_steps: self.stuck_steps,
             stuck_since: self.stuck_since,
+            rowless_steps: self.rowless_steps,
+            rowless_max: self.rowless_max,
             final_q: self.final_q.clone(),
             error: error.map(|e| e.to_string()),
             error_step,
