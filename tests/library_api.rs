@@ -291,7 +291,11 @@ fn the_number_of_obstacle_rows_does_not_depend_on_the_world_at_build() {
             .obstacle_dampers(0.3, 0.1, 1.0)
             .build()
             .unwrap();
-        assert_eq!(qp.n_inequalities(), plain.n_inequalities() + DEFAULT_OBSTACLE_ROWS, "{n} balls");
+        assert_eq!(
+            qp.n_inequalities(),
+            plain.n_inequalities() + DEFAULT_OBSTACLE_ROWS,
+            "{n} balls"
+        );
     }
 }
 
