@@ -217,7 +217,7 @@ impl QpController {
             let r = ns.row0 + slot;
             let g = &mut self.g[r * n_u..(r + 1) * n_u];
             let mut gu = 0.0;
-            for c in 0..n_u {
+            for (c, (gc, uc)) in g.iter_mut().zip(&self.cmd.u).enumerate() {
                 let rate = if c < n_eta {
                     let mut v = p.normal.dot(&ns.jp_a.column(c));
                     if other {
@@ -227,8 +227,8 @@ impl QpController {
                 } else {
                     0.0
                 };
-                g[c] = -rate;
-                gu += rate * self.cmd.u[c];
+                *gc = -rate;
+                gu += rate * uc;
             }
             let goal = required + 0.1 * check.tolerance;
             self.h[r] = (p.distance - goal) / dt - gu;
