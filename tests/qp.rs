@@ -982,8 +982,9 @@ fn loop_state_set_replays_a_closed_loop_run_with_binding_rows() {
 fn capped_obstacle_rows_take_the_closest_pairs() {
     let robot = robot_file("frankie.toml");
     let mut b = tandem::benchmark::cycle_bench(&robot, 10, 16, 5, tandem::benchmark::StateSet::Saturated).unwrap();
-    // 18 box rows and 8 obstacle rows, whatever the number of pairs.
-    assert_eq!(b.qp.n_inequalities(), 18 + 8);
+    // 18 box rows and 8 obstacle rows, whatever the number of pairs, then
+    // the next-step check's rows.
+    assert_eq!(b.qp.n_inequalities(), 18 + 8 + tandem::control::PREDICTION_ROWS);
     assert!(b.qp.tracking().world().n_pairs() > 8);
     for (q, target) in b.states.clone().into_iter().zip(b.targets.clone()) {
         b.qp.control(&q, &target).unwrap();
