@@ -138,6 +138,9 @@ pub struct PredictedPair {
     pub point_robot: Vector3<f64>,
     /// Witness point on the other shape.
     pub point_other: Vector3<f64>,
+    /// Separation of the witness points along the normal, m (the distance
+    /// itself for the closest points, at least it for a manifold point).
+    pub witness_distance: f64,
 }
 
 impl CollisionWorld {
@@ -734,61 +737,83 @@ impl CollisionWorld {
         closest(self.n_row_entries(), |i| self.row_entry(i).distance, out)
     }
 
-    /// The exact distance of the pair of `rep` with the robot at the
+    /// The exact distance of the pair of report `i` with the robot at the
     /// kinematics `next` and each obstacle moved by its velocity over `dt`
-    /// (a set as one frame): the pair one step ahead. `None` beyond
-    /// [`MAX_QUERY_DISTANCE`]. Allocation-free for separated pairs.
-    pub fn predicted_distance(
-        &self,
-        next: &Kinematics,
-        rep: &DistanceReport,
-        dt: f64,
-    ) -> Result<Option<PredictedPair>> {
-        let a = rep.robot_body;
+    /// (a set as one frame): the pair one step ahead, with the witness a
+    /// row should use there — the pair's closest points, or, for shapes
+    /// with polygonal features, the deepest of its contact-manifold points
+    /// when it is as deep (to 1e−9 m): face to face, a corner rather than an
+    /// arbitrary point of the face. `None` beyond [`MAX_QUERY_DISTANCE`].
+    /// Allocation-free for separated pairs.
+    pub fn predicted_distance(&mut self, next: &Kinematics, i: usize, dt: f64) -> Result<Option<PredictedPair>> {
+        let (a, target, element) = {
+            let rep = &self.reports()[i];
+            (rep.robot_body, rep.target, rep.element)
+        };
         let pose_a = to_pose(&self.body_pose(next, a));
-        let (contact, margin_b) = match rep.target {
+        let mut manifold = std::mem::replace(&mut self.manifold, Manifold::new());
+        let mut feats = [FeaturePoint::default(); MAX_FEATURES_PER_PAIR];
+        let body = &self.bodies[a];
+        let mut run = |shape: &dyn Shape, pose: &Pose, margin: f64| -> (Result<Option<Contact>>, usize) {
+            let contact = self.contact_at(a, &pose_a, shape, pose, margin, MAX_QUERY_DISTANCE);
+            let mut n = 0;
+            if let Ok(Some(c)) = contact.as_ref() {
+                n = features::manifold_points(
+                    pose,
+                    shape,
+                    margin,
+                    &pose_a,
+                    body.shape.as_ref(),
+                    body.margin,
+                    c,
+                    MAX_QUERY_DISTANCE,
+                    &mut manifold,
+                    &mut feats,
+                );
+            }
+            (contact, n)
+        };
+        let ((contact, n_feats), margin_b) = match target {
             PairTarget::Body(b) => {
                 let other = &self.bodies[b];
                 let pose_b = to_pose(&self.body_pose(next, b));
-                (
-                    self.contact_at(
-                        a,
-                        &pose_a,
-                        other.shape.as_ref(),
-                        &pose_b,
-                        other.margin,
-                        MAX_QUERY_DISTANCE,
-                    )?,
-                    other.margin,
-                )
+                (run(other.shape.as_ref(), &pose_b, other.margin), other.margin)
             }
             PairTarget::Obstacle(p) => {
                 let e = self.entry(p);
                 let mut pose = e.pose;
                 let v = e.obstacle.velocity * dt;
                 pose.translation += PVec::new(v.x, v.y, v.z);
-                let (c, m) = e
-                    .geometry
-                    .with_element(&e.obstacle.shape, &pose, rep.element, |shape, pose, margin| {
-                        (
-                            self.contact_at(a, &pose_a, shape, pose, margin, MAX_QUERY_DISTANCE),
-                            margin,
-                        )
-                    });
-                (c?, m)
+                e.geometry
+                    .with_element(&e.obstacle.shape, &pose, element, |shape, pose, margin| {
+                        (run(shape, pose, margin), margin)
+                    })
             }
         };
-        let Some(c) = contact else {
+        self.manifold = manifold;
+        let Some(c) = contact? else {
             return Ok(None);
         };
         let margin_a = self.bodies[a].margin;
         let normal = from_vec(c.normal1);
-        Ok(Some(PredictedPair {
-            distance: c.dist - margin_a - margin_b,
+        let distance = c.dist - margin_a - margin_b;
+        let mut pair = PredictedPair {
+            distance,
             normal,
             point_robot: from_vec(c.point2) - normal * margin_a,
             point_other: from_vec(c.point1) + normal * margin_b,
-        }))
+            witness_distance: distance,
+        };
+        if let Some(f) = feats[..n_feats]
+            .iter()
+            .min_by(|x, y| x.distance.total_cmp(&y.distance))
+            .filter(|f| f.distance <= distance + 1e-9)
+        {
+            pair.point_robot = from_vec(f.point_robot);
+            pair.point_other = from_vec(f.point_other);
+            pair.witness_distance = f.distance;
+        }
+        Ok(Some(pair))
     }
 
     /// A bound on how far any point of any robot body moves between the

@@ -19,11 +19,13 @@
 //! normal n — gives a row linearised at the command u:
 //!
 //! ```text
-//!  d⁺ + dt · g (u' − u) ≥ d_goal,   g = nᵀ J̄_pt,   d_goal = min(d_s − tol, d) + tol/10
+//!  d⁺ + dt · g (u' − u) ≥ d_goal,   g = nᵀ J̄_pt,   d_goal = min(d_s − tol, d) + tol/2
 //!  ⇔  −g u' ≤ (d⁺ − d_goal)/dt − g u
 //! ```
 //!
-//! (a Gauss–Newton step on the predicted distance), in one of the
+//! (a Gauss–Newton step on the predicted distance; face to face the
+//! witness is the deepest manifold point, a corner, whose path the turning
+//! platform actually moves), in one of the
 //! [`PREDICTION_ROWS`] kept after the obstacle rows; the QP is solved again
 //! with it, at most `rounds` times. A pair keeps its slot across rounds
 //! (its row is re-linearised at the new command). Cost: one integration,
@@ -43,6 +45,11 @@ use nalgebra::Matrix3xX;
 use super::*;
 use crate::collision::{MAX_QUERY_DISTANCE, PairTarget, PredictedPair};
 use crate::kinematics::Kinematics;
+
+/// A corrective row aims this fraction of the tolerance above the required
+/// distance: a linearised step that falls short of its aim by up to half
+/// still ends above the requirement.
+const GOAL_MARGIN: f64 = 0.5;
 
 /// The next-step check's working memory (allocated at construction).
 #[derive(Debug)]
@@ -126,7 +133,7 @@ impl QpController {
         let robot = self.tr.kin.robot();
         robot.integrate(self.tr.kin.q(), &self.cmd.u, dt, &mut ns.q_next)?;
         ns.kin.update(&ns.q_next)?;
-        let world = &self.tr.world;
+        let world = &mut self.tr.world;
         let travel = 2.0 * world.body_travel(&self.tr.kin, &ns.kin) + world.max_obstacle_speed() * dt;
         ns.failing.clear();
         let (mut worst, mut margin) = (f64::NEG_INFINITY, f64::INFINITY);
@@ -135,13 +142,14 @@ impl QpController {
             // within d_s unseen.
             worst = f64::INFINITY;
         }
-        for (i, rep) in world.reports().iter().enumerate() {
-            if rep.distance > o.stopping + travel {
+        for i in 0..world.reports().len() {
+            let d_now = world.reports()[i].distance;
+            if d_now > o.stopping + travel {
                 continue;
             }
-            let pred = world.predicted_distance(&ns.kin, rep, dt)?;
+            let pred = world.predicted_distance(&ns.kin, i, dt)?;
             let d_next = pred.map_or(MAX_QUERY_DISTANCE, |p| p.distance);
-            let required = (o.stopping - check.tolerance).min(rep.distance);
+            let required = (o.stopping - check.tolerance).min(d_now);
             let shortfall = required - d_next;
             worst = worst.max(shortfall);
             margin = margin.min(d_next - required);
@@ -230,8 +238,8 @@ impl QpController {
                 *gc = -rate;
                 gu += rate * uc;
             }
-            let goal = required + 0.1 * check.tolerance;
-            self.h[r] = (p.distance - goal) / dt - gu;
+            let goal = required + GOAL_MARGIN * check.tolerance;
+            self.h[r] = (p.witness_distance - goal) / dt - gu;
             self.h_free[r] = self.h[r];
             self.h_box[r] = f64::INFINITY;
             self.box_rows[r] = false;
