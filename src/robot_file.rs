@@ -223,6 +223,8 @@ pub struct LimitsSpec {
     pub steering_max: Option<Vec<f64>>,
     /// Steering-rate bounds (length δ_s), rad/s.
     pub steering_rate_max: Option<Vec<f64>>,
+    /// Acceleration bounds on η_p (length δ_m), units of η_p per s.
+    pub acceleration_max: Option<Vec<f64>>,
 }
 
 /// Layout of an omnidirectional platform.
@@ -321,6 +323,8 @@ pub struct MdhSpec {
     pub q_max: Option<f64>,
     /// Joint speed limit (rad/s or m/s); none when absent.
     pub qd_max: Option<f64>,
+    /// Joint acceleration limit (rad/s² or m/s²); none when absent.
+    pub qdd_max: Option<f64>,
 }
 
 /// The `[arm]` table.
@@ -338,6 +342,9 @@ pub struct ArmSpec {
     /// Constant tool transform after the last joint frame (MDH) or after
     /// `ee_link` (URDF).
     pub tool: Option<PoseSpec>,
+    /// Joint acceleration limits, one per joint (rad/s² or m/s²): for a
+    /// URDF arm (URDF has none), or instead of the MDH rows' `qdd_max`.
+    pub qdd_max: Option<Vec<f64>>,
 }
 
 fn limits_from(spec: Option<&LimitsSpec>, dm: usize, ds: usize) -> Result<PlatformLimits> {
@@ -350,6 +357,7 @@ fn limits_from(spec: Option<&LimitsSpec>, dm: usize, ds: usize) -> Result<Platfo
         ("steering_min", &s.steering_min, ds),
         ("steering_max", &s.steering_max, ds),
         ("steering_rate_max", &s.steering_rate_max, ds),
+        ("acceleration_max", &s.acceleration_max, dm),
     ] {
         let Some(v) = v else { continue };
         if v.len() != n {
@@ -381,6 +389,17 @@ fn limits_from(spec: Option<&LimitsSpec>, dm: usize, ds: usize) -> Result<Platfo
     }
     if let Some(w) = s.wheel_speed_max {
         positive("platform.limits.wheel_speed_max", w, None)?;
+    }
+    if let Some(v) = &s.acceleration_max {
+        for (i, a) in v.iter().enumerate() {
+            if *a <= 0.0 {
+                return Err(Error::param(
+                    format!("platform.limits.acceleration_max[{i}]"),
+                    format!("must be positive (inf = none), got {a}"),
+                ));
+            }
+        }
+        l.acceleration_max = v.clone();
     }
     if let Some(v) = &s.velocity_max {
         l.velocity_max = v.clone();
@@ -541,6 +560,27 @@ impl PlatformSpec {
 impl ArmSpec {
     /// Builds the arm; `base_dir` resolves a relative URDF path.
     pub fn build(&self, base_dir: &Path) -> Result<SerialArm> {
+        let mut arm = self.build_chain(base_dir)?;
+        if let Some(a) = &self.qdd_max {
+            if let Some(i) = a.iter().position(|v| !(*v > 0.0)) {
+                return Err(Error::param(
+                    format!("arm.qdd_max[{i}]"),
+                    format!("must be positive (inf = none), got {}", a[i]),
+                ));
+            }
+            arm.set_acceleration_limits(a).map_err(|e| match e {
+                Error::DimensionMismatch { expected, got, .. } => Error::DimensionMismatch {
+                    what: "arm.qdd_max (one per joint)".into(),
+                    expected,
+                    got,
+                },
+                e => e,
+            })?;
+        }
+        Ok(arm)
+    }
+
+    fn build_chain(&self, base_dir: &Path) -> Result<SerialArm> {
         let tool = match &self.tool {
             Some(t) => t.transform("arm.tool")?,
             None => Transform::identity(),
@@ -588,6 +628,9 @@ impl ArmSpec {
                         if let Some(v) = r.qd_max {
                             positive(&f("qd_max"), v, None)?;
                         }
+                        if let Some(v) = r.qdd_max {
+                            positive(&f("qdd_max"), v, None)?;
+                        }
                         Ok(MdhRow {
                             kind,
                             alpha: r.alpha,
@@ -598,6 +641,7 @@ impl ArmSpec {
                                 min: r.q_min.unwrap_or(f64::NEG_INFINITY),
                                 max: r.q_max.unwrap_or(f64::INFINITY),
                                 velocity: r.qd_max.unwrap_or(f64::INFINITY),
+                                acceleration: r.qdd_max.unwrap_or(f64::INFINITY),
                             },
                         })
                     })

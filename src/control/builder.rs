@@ -289,12 +289,31 @@ impl QpBuilder<'_> {
         self
     }
 
+    /// No acceleration limit (the default).
+    pub fn no_acceleration_limit(mut self) -> Self {
+        self.settings.acceleration = None;
+        self
+    }
+
     /// The control period dt (s, > 0) at which the commands are applied:
     /// turns on the next-step distance check with its default tolerance
     /// and rounds ([`NextStepCheck`]; it acts with obstacle dampers). Without
     /// it, `solved` promises the rows, not the distance after the step.
     pub fn control_period(mut self, period: f64) -> Self {
         self.settings.next_step = Some(NextStepCheck::new(period));
+        self
+    }
+
+    /// The robot's own acceleration limits
+    /// ([`MobileManipulator::acceleration_bounds`]) at a control period (s):
+    /// `|u_i − u_i,prev| ≤ a_i · period`. No limit when the robot states
+    /// none.
+    pub fn robot_acceleration_limits(mut self, period: f64) -> Self {
+        let max = self.robot.acceleration_bounds();
+        self.settings.acceleration = max
+            .iter()
+            .any(|a| a.is_finite())
+            .then_some(AccelerationLimit { max, period });
         self
     }
 

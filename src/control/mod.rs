@@ -29,8 +29,8 @@ pub use qp::certificate::{Certificate, primal_residual};
 pub use decomposed::{DecomposedController, DecomposedSettings, HeadingLaw, PlatformPlanner};
 pub use pinv::{PinvController, PinvSettings, PseudoInverse, SINGULAR_FALLBACK_MU};
 pub use qp::{
-    AccelerationLimit, Backend, ClarabelProblem, DEFAULT_OBSTACLE_ROWS, JointLimitDamper, NextStepCheck,
-    ObstacleDamper, PREDICTION_ROWS, QpController, QpSettings, SolvedBy, SolverSettings, StuckDetection,
+    AccelerationLimit, Backend, ClarabelProblem, DEFAULT_OBSTACLE_ROWS, JointLimitDamper, MAX_OBSTACLE_ROWS,
+    NextStepCheck, ObstacleDamper, PREDICTION_ROWS, QpController, QpSettings, SolvedBy, SolverSettings, StuckDetection,
     VelocityBounds, WheelSpeedLimits,
 };
 pub use tracking::{EXACT_DISTANCE_REACH, Tracking};

@@ -37,6 +37,10 @@ pub struct JointLimits {
     pub max: f64,
     /// Speed limit `|q̇| ≤ velocity` (rad/s or m/s); `+inf` when unlimited.
     pub velocity: f64,
+    /// Acceleration limit `|q̈| ≤ acceleration` (rad/s² or m/s²); `+inf`
+    /// when unlimited. The QP applies it between consecutive commands
+    /// (docs/qp.md#acceleration-limits).
+    pub acceleration: f64,
 }
 
 impl JointLimits {
@@ -45,6 +49,7 @@ impl JointLimits {
         min: f64::NEG_INFINITY,
         max: f64::INFINITY,
         velocity: f64::INFINITY,
+        acceleration: f64::INFINITY,
     };
 
     /// Validates `min ≤ max` and `velocity > 0`.
@@ -59,6 +64,12 @@ impl JointLimits {
             return Err(Error::param(
                 format!("{joint}.velocity"),
                 format!("velocity limit must be positive, got {}", self.velocity),
+            ));
+        }
+        if self.acceleration.is_nan() || self.acceleration <= 0.0 {
+            return Err(Error::param(
+                format!("{joint}.acceleration"),
+                format!("acceleration limit must be positive, got {}", self.acceleration),
             ));
         }
         Ok(())
@@ -192,6 +203,27 @@ impl SerialArm {
     /// Number of joints n_a.
     pub fn dof(&self) -> usize {
         self.joints.len()
+    }
+
+    /// Sets the joints' acceleration limits (one per joint, rad/s² or m/s²,
+    /// > 0, `inf` = none).
+    pub fn set_acceleration_limits(&mut self, max: &[f64]) -> Result<()> {
+        if max.len() != self.joints.len() {
+            return Err(Error::DimensionMismatch {
+                what: "arm joint acceleration limits".into(),
+                expected: self.joints.len(),
+                got: max.len(),
+            });
+        }
+        for (j, a) in self.joints.iter_mut().zip(max) {
+            let limits = JointLimits {
+                acceleration: *a,
+                ..j.limits
+            };
+            limits.validate(&j.name)?;
+            j.limits = limits;
+        }
+        Ok(())
     }
 
     /// The joints, in chain order.

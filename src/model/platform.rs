@@ -119,6 +119,10 @@ pub struct PlatformLimits {
     pub steering_max: Vec<f64>,
     /// Steering-rate bounds |ζ_j| (length δ_s), in rad/s.
     pub steering_rate_max: Vec<f64>,
+    /// Acceleration bounds on η_p (length δ_m), in units of η_p per s
+    /// (m/s², rad/s²; `inf` = none). The QP applies them between
+    /// consecutive commands (docs/qp.md#acceleration-limits).
+    pub acceleration_max: Vec<f64>,
 }
 
 impl PlatformLimits {
@@ -131,6 +135,7 @@ impl PlatformLimits {
             steering_min: vec![f64::NEG_INFINITY; delta_s],
             steering_max: vec![f64::INFINITY; delta_s],
             steering_rate_max: vec![f64::INFINITY; delta_s],
+            acceleration_max: vec![f64::INFINITY; delta_m],
         }
     }
 }
@@ -268,6 +273,15 @@ impl Platform {
         len("steering_min", &limits.steering_min, ds)?;
         len("steering_max", &limits.steering_max, ds)?;
         len("steering_rate_max", &limits.steering_rate_max, ds)?;
+        len("acceleration_max", &limits.acceleration_max, dm)?;
+        for (i, v) in limits.acceleration_max.iter().enumerate() {
+            if v.is_nan() || *v <= 0.0 {
+                return Err(Error::param(
+                    format!("acceleration_max[{i}]"),
+                    format!("must be positive, got {v}"),
+                ));
+            }
+        }
         for (i, (lo, hi)) in limits.velocity_min.iter().zip(&limits.velocity_max).enumerate() {
             if lo.is_nan() || hi.is_nan() || lo > hi {
                 return Err(Error::param(

@@ -177,6 +177,22 @@ impl MobileManipulator {
         (lo, hi)
     }
 
+    /// Acceleration bounds on u (length ΔM: η_p, the arm joints, then the
+    /// steering rates ζ, which have none), in units of u per s; `inf` where
+    /// the robot states none.
+    pub fn acceleration_bounds(&self) -> Vec<f64> {
+        let mut a = self.platform.limits().acceleration_max.clone();
+        a.extend(self.arm.joints().iter().map(|j| j.limits.acceleration));
+        a.resize(self.n_u(), f64::INFINITY);
+        a
+    }
+
+    /// Sets the arm joints' acceleration limits (one per joint, > 0, `inf` =
+    /// none).
+    pub fn set_joint_acceleration_limits(&mut self, max: &[f64]) -> Result<()> {
+        self.arm.set_acceleration_limits(max)
+    }
+
     /// Checks that `q` has length nq and finite components.
     pub fn check_q(&self, q: &[f64]) -> Result<()> {
         check_vector("configuration q", q, self.nq())

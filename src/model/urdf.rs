@@ -215,6 +215,7 @@ fn from_urdf_robot(
                 min: lim.lower,
                 max: lim.upper,
                 velocity,
+                acceleration: f64::INFINITY,
             }
         };
         joints.push(Joint {

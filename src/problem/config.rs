@@ -291,6 +291,9 @@ pub struct QpConfig {
     pub wheel_speed_max: Option<f64>,
     /// Acceleration limits |u − u_prev| ≤ a·dt (one value or ΔM values).
     pub acceleration_max: Option<Gain>,
+    /// `true`: the robot's acceleration limits apply (an `acceleration_max`
+    /// replaces them); default false.
+    pub acceleration_limits: Option<bool>,
     /// Joint-limit dampers.
     pub joint_limits: Option<JointLimitsSpec>,
     /// Obstacle dampers.
@@ -390,6 +393,7 @@ const QP_KEYS: &[&str] = &[
     "velocity_min",
     "wheel_speed_max",
     "acceleration_max",
+    "acceleration_limits",
     "joint_limits",
     "obstacle_dampers",
     "solver",
@@ -656,6 +660,9 @@ impl QpConfig {
         }
         if let Some(w) = self.wheel_speed_max {
             b = b.wheel_speed_max(Some(w));
+        }
+        if self.acceleration_limits == Some(true) {
+            b = b.robot_acceleration_limits(parts.dt);
         }
         if let Some(a) = &self.acceleration_max {
             let v = a.values();

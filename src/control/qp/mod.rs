@@ -83,8 +83,8 @@ mod settings;
 
 pub use backend::ClarabelProblem;
 pub use settings::{
-    AccelerationLimit, Backend, DEFAULT_OBSTACLE_ROWS, JointLimitDamper, NextStepCheck, ObstacleDamper,
-    PREDICTION_ROWS, QpSettings, SolverSettings, StuckDetection, VelocityBounds, WheelSpeedLimits,
+    AccelerationLimit, Backend, DEFAULT_OBSTACLE_ROWS, JointLimitDamper, MAX_OBSTACLE_ROWS, NextStepCheck,
+    ObstacleDamper, PREDICTION_ROWS, QpSettings, SolverSettings, StuckDetection, VelocityBounds, WheelSpeedLimits,
 };
 
 use backend::{Problem, build_problem, status_of};

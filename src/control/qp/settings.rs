@@ -10,6 +10,9 @@ use crate::model::MobileManipulator;
 /// docs/qp.md#how-many-obstacle-rows).
 pub const DEFAULT_OBSTACLE_ROWS: usize = 32;
 
+/// Most obstacle rows a QP may be given ([`ObstacleDamper::max_rows`]).
+pub const MAX_OBSTACLE_ROWS: usize = 4096;
+
 /// Rows kept for the next-step distance check's corrections
 /// ([`NextStepCheck`]), after the k obstacle rows: inactive (`0 ≤ 1`) unless
 /// a round fills them.
@@ -174,10 +177,16 @@ impl NextStepCheck {
 
 /// Acceleration limits relative to the previous command:
 /// `|u_i − u_i,prev| ≤ a_i · period`, applied by tightening the box bounds
-/// (smooths the command when damper rows switch on).
+/// (smooths the command when damper rows switch on, and keeps a blocked QP
+/// from switching a component between its bounds from one cycle to the
+/// next). The robot's own limits
+/// ([`crate::model::MobileManipulator::acceleration_bounds`]) apply by
+/// default once a control period is set
+/// ([`crate::control::QpBuilder::control_period`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct AccelerationLimit {
-    /// a_i (length ΔM), in units of u per second.
+    /// a_i (length ΔM), in units of u per second (`inf`: no limit on that
+    /// component).
     pub max: Vec<f64>,
     /// Control period, s.
     pub period: f64,
@@ -358,11 +367,25 @@ impl QpSettings {
             if o.max_rows == Some(0) {
                 return Err(Error::param("controller.obstacle_dampers.max_rows", "must be ≥ 1"));
             }
+            if let Some(k) = o.max_rows
+                && k > MAX_OBSTACLE_ROWS
+            {
+                return Err(Error::param(
+                    "controller.obstacle_dampers.max_rows",
+                    format!("must be at most {MAX_OBSTACLE_ROWS}, got {k}"),
+                ));
+            }
         }
         if let Some(a) = &self.acceleration {
             len("controller.acceleration_max", &a.max, nu)?;
             for v in &a.max {
-                pos("controller.acceleration_max", *v)?;
+                // inf: no limit on that component.
+                if v.is_nan() || *v <= 0.0 {
+                    return Err(Error::param(
+                        "controller.acceleration_max",
+                        format!("must be positive (inf = none), got {v}"),
+                    ));
+                }
             }
             pos("controller.acceleration period", a.period)?;
         }
