@@ -289,6 +289,7 @@ fn through_the_contract(s: &Scenario) -> QpController {
     plain.wheel_speed = None;
     plain.joint_limits = None;
     plain.obstacles = None;
+    plain.acceleration = None;
     b = b.settings(plain);
     b = b.add_limit(VelocityBoxLimit::new(robot, settings.velocity.clone()).unwrap());
     if let Some(w) = settings.wheel_speed {
@@ -298,10 +299,15 @@ fn through_the_contract(s: &Scenario) -> QpController {
         b = b.add_limit(JointDamperLimit::new(robot, j).unwrap());
     }
     if let Some(o) = settings.obstacles {
-        let pairs = s.qp_controller().unwrap().world().reports().len();
-        b = b.add_limit(ObstacleDamperLimit::new(o, o.max_rows.unwrap_or(pairs)).unwrap());
+        let k = o.max_rows.unwrap_or(tandem::control::DEFAULT_OBSTACLE_ROWS);
+        b = b.add_limit(ObstacleDamperLimit::new(o, k).unwrap());
     }
-    b.build().unwrap()
+    let mut qp = b.build().unwrap();
+    if let Some(o) = settings.obstacles {
+        // The manifold points as row candidates, as the built-in rows have.
+        qp.world_mut().set_feature_reach(o.influence).unwrap();
+    }
+    qp
 }
 
 #[test]
@@ -321,7 +327,14 @@ fn the_shipped_qp_scenarios_have_the_same_outcome_through_the_contract() {
                 .unwrap()
                 .rows
         };
-        let built_in = run(&mut s.qp_controller().unwrap());
+        // The next-step check and the acceleration limit are the built-in
+        // rows' (the check's correction rows and the box tightened around
+        // the previous command are not limits of the contract yet): both
+        // sides without them.
+        let mut settings = s.qp_settings().unwrap();
+        settings.next_step = None;
+        settings.acceleration = None;
+        let built_in = run(&mut s.qp_controller_with(settings).unwrap());
         let contract = run(&mut through_the_contract(&s));
         assert_eq!(built_in.len(), contract.len(), "{name}");
         let mut du: f64 = 0.0;

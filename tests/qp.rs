@@ -149,6 +149,11 @@ fn t3_soft_qp_is_damped_least_squares_on_the_residual() {
 /// Clarabel tolerances set to `tol`.
 fn qp_with(s: &Scenario, backend: Backend, tol: Option<f64>) -> QpController {
     let mut settings = s.qp_settings().unwrap();
+    // The comparisons call `control` along a driven trajectory without
+    // committing: a limit relative to the previous command would hold every
+    // command within a·dt of zero. They compare the QP without it (the
+    // acceleration limit has its own tests).
+    settings.acceleration = None;
     settings.solver.backend = backend;
     if let Some(t) = tol {
         settings.solver.tol_gap_abs = t;
@@ -264,7 +269,12 @@ fn condensed_soft_qp_equals_the_spec_slack_form_with_binding_rows() {
             drive(&s, steps, s.simulation.dt, |k, t, q| {
                 let cmd = qp.control(q, &s.reference.sample(t)).unwrap().clone();
                 if k % 10 == 0 && cmd.status == ControlStatus::Solved {
-                    let (u, status) = spec_soft_qp(&qp, 1e-10);
+                    // The reference at 1e−12: with the next-step check's rows
+                    // next to the obstacle rows of the same corner (nearly
+                    // parallel), Clarabel at 1e−10 on the slack form (λ_δ = 1e6)
+                    // is off by up to 3e−6 while the controller's command
+                    // meets its KKT certificate.
+                    let (u, status) = spec_soft_qp(&qp, 1e-12);
                     assert_eq!(status, clarabel::solver::SolverStatus::Solved);
                     let d = u.iter().zip(&cmd.u).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
                     worst = worst.max(d);
@@ -359,7 +369,10 @@ fn active_set_and_clarabel_agree_and_every_command_is_certified() {
         drive(&s, steps, s.simulation.dt, |k, t, q| {
             let target = s.reference.sample(t);
             let a = fast.step(q, &target).unwrap().clone();
-            let b = reference.step(q, &target).unwrap().clone();
+            // Both remember the driven command (the acceleration limit is
+            // relative to it), so that they answer the same QP.
+            let b = reference.control(q, &target).unwrap().clone();
+            reference.commit(&a.u);
             assert_eq!(a.status.name(), b.status.name(), "{file} step {k}");
             match fast.solved_by() {
                 SolvedBy::ClosedForm => closed += 1,

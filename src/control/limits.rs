@@ -224,8 +224,10 @@ impl QpLimit for ObstacleDamperLimit {
     fn fill(&mut self, ctx: &CycleContext, g: &mut [f64], h: &mut [f64]) -> Result<()> {
         let n_u = ctx.robot.n_u();
         let n_eta = ctx.robot.n_eta();
-        let reports = ctx.world.reports();
-        let filled = ctx.world.closest_pairs(&mut self.order);
+        // The row candidates: the pairs' closest points, and their manifold
+        // points when the world computes them
+        // (`CollisionWorld::set_feature_reach`).
+        let filled = ctx.world.closest_rows(&mut self.order);
         let o = &self.damper;
         for slot in 0..self.k {
             let row = &mut g[slot * n_u..(slot + 1) * n_u];
@@ -234,7 +236,7 @@ impl QpLimit for ObstacleDamperLimit {
             if slot >= filled {
                 continue;
             }
-            let rep = &reports[self.order[slot]];
+            let rep = ctx.world.row_entry(self.order[slot]);
             if rep.distance < o.influence {
                 for (gc, rc) in row.iter_mut().zip(&rep.row).take(n_eta) {
                     *gc = -rc;

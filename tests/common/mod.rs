@@ -323,6 +323,8 @@ duration = 20.0
 time_law = "quintic"
 [controller]
 kind = "qp"
+# The push-out at the speed bound from the first step: no acceleration limit.
+acceleration_limits = false
 task = "soft"
 [controller.joint_limits]
 influence = 0.3

@@ -293,7 +293,17 @@ impl QpController {
         for round in 0..check.rounds {
             self.add_prediction_rows(check)?;
             self.next.as_mut().expect("checked").rounds = round + 1;
-            let status = match self.attempt(soft, Selection::All) {
+            let mut attempt = self.attempt(soft, Selection::All);
+            if !attempt.answered() && self.settings.solver.backend == Backend::Clarabel {
+                // A correction row next to the obstacle row of the same
+                // corner is nearly parallel to it: the interior point may
+                // miss the certificate where the active-set method, which
+                // handles such degenerate rows, finds the minimiser.
+                self.settings.solver.backend = Backend::ActiveSet;
+                attempt = self.attempt(soft, Selection::All);
+                self.settings.solver.backend = Backend::Clarabel;
+            }
+            let status = match attempt {
                 Attempt::Certified => {
                     if self.settings.priorities == Priorities::Strict && !self.tasks.is_empty() {
                         self.second_level(Selection::All);
