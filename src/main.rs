@@ -172,10 +172,17 @@ enum Command {
     /// after integration. Prints a table (status counts, violations by
     /// kind, the worst cases with their seeds) and exits with status 1 when
     /// any violation, panic or build error was found.
+    ///
+    /// `--family box-face` draws instead the platform against large
+    /// cuboids (a table, a wall, a corner, two tables with a gap a little
+    /// wider than the base) under tasks that turn it, for 4–6 s runs.
     Stress {
         /// Robot: a built-in name, a robot file, or a scenario file (its
         /// robot is used). Not needed with --merge.
         robot: Option<String>,
+        /// What the runs draw (give the same family with --replay).
+        #[arg(long, value_enum, default_value_t = FamilyArg::Mixed)]
+        family: FamilyArg,
         /// Number of runs of the whole campaign (every shard).
         #[arg(long, default_value_t = 200)]
         runs: usize,
@@ -254,6 +261,7 @@ fn main() -> ExitCode {
         }
         Some(Command::Stress {
             robot,
+            family,
             runs,
             seed,
             jobs,
@@ -264,6 +272,7 @@ fn main() -> ExitCode {
             force,
         }) => stress(
             robot.as_deref(),
+            family.into(),
             runs,
             seed,
             jobs,
@@ -297,9 +306,34 @@ fn main() -> ExitCode {
 /// Most runs one `tandem stress` campaign takes.
 const MAX_STRESS_RUNS: usize = 10_000_000;
 
+/// `--family` of `tandem stress`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum FamilyArg {
+    /// Random starts, targets (in or out of reach), 0–4 small obstacles
+    /// (balls, cylinders, boxes, some overlapping or moving) and laws
+    /// (pseudo-inverse, QP, decomposition), runs of 0.5–1.5 s.
+    Mixed,
+    /// The platform against large cuboids (a table, a wall, a corner, two
+    /// tables with a gap a little wider than the base), starting near or
+    /// inside the dampers' influence distance, an EE target beyond them and
+    /// a task that turns the platform (planner heading or platform pose);
+    /// QP with obstacle dampers, runs of 4–6 s.
+    BoxFace,
+}
+
+impl From<FamilyArg> for tandem::stress::Family {
+    fn from(f: FamilyArg) -> Self {
+        match f {
+            FamilyArg::Mixed => tandem::stress::Family::Mixed,
+            FamilyArg::BoxFace => tandem::stress::Family::BoxFace,
+        }
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn stress(
     robot: Option<&str>,
+    family: tandem::stress::Family,
     runs: usize,
     seed: u64,
     jobs: usize,
@@ -360,7 +394,7 @@ fn stress(
     };
     let robot = StressRobot::load(robot)?;
     if let Some(seed) = replay {
-        let (case, scenario, result, rows) = tandem::stress::replay(&robot, seed)?;
+        let (case, scenario, result, rows) = tandem::stress::replay_family(&robot, family, seed)?;
         let dir = out.unwrap_or_else(|| std::path::Path::new("out").join(format!("stress-{seed}")));
         tandem::report::prepare_out_dir(&dir, REPLAY_FILES, force)?;
         let write = |name: &str, text: String| -> Result<(), Box<dyn std::error::Error>> {
@@ -422,6 +456,8 @@ fn stress(
         seed,
         shard,
         jobs,
+        family,
+        ..Default::default()
     };
     let started = std::time::Instant::now();
     let report = tandem::stress::run_campaign(&robot, &opts)?;
@@ -475,6 +511,16 @@ fn run(
             s.tracking_error_final
         );
     }
+    if s.rowless_steps > 0 {
+        eprintln!(
+            "  warning: at {} steps, pairs within the influence distance went without an obstacle row (up to {} \
+             row candidates): raise controller.obstacle_dampers.max_rows",
+            s.rowless_steps, s.rowless_max
+        );
+    }
+    if let Some(n) = s.status_counts.get("distance_unproved") {
+        println!("  distance_unproved: {n} steps whose next-step distance check failed (docs/qp.md)");
+    }
     println!(
         "  control cycle: median {:.1} µs, p99 {:.1} µs",
         s.cycle_time_us.median, s.cycle_time_us.p99
@@ -503,6 +549,9 @@ enum StatesArg {
     Saturated,
     /// Consecutive states of a closed-loop run towards an obstacle, in order.
     Loop,
+    /// As loop, against two cuboid tables by the platform (a box platform
+    /// face to face: manifold rows and the next-step check at work).
+    BoxFace,
 }
 
 fn stats(mut v: Vec<f64>) -> serde_json::Value {
@@ -529,6 +578,7 @@ fn state_set(states: StatesArg) -> tandem::benchmark::StateSet {
         StatesArg::Tracking => StateSet::Tracking,
         StatesArg::Saturated => StateSet::Saturated,
         StatesArg::Loop => StateSet::Loop,
+        StatesArg::BoxFace => StateSet::BoxFace,
     }
 }
 
@@ -557,7 +607,7 @@ fn bench_scaling(
     states: StatesArg,
     plot: Option<&std::path::Path>,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    use tandem::benchmark::{StateSet, motion, move_world};
+    use tandem::benchmark::{motion, move_world};
     use tandem::control::Controller;
     if cycles == 0 {
         return Err("--cycles must be at least 1".into());
@@ -566,7 +616,7 @@ fn bench_scaling(
     check_bench_sizes(&all, cycles)?;
     let set = state_set(states);
     let r = load_robot(robot)?;
-    let n_states = if set == StateSet::Loop { 400 } else { 256 };
+    let n_states = if set.is_loop() { 400 } else { 256 };
     let mut variants = Vec::new();
     for (n, is_moving) in sizes
         .iter()
@@ -694,7 +744,6 @@ fn bench_scaling(
 }
 
 fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Result<(), Box<dyn std::error::Error>> {
-    use tandem::benchmark::StateSet;
     use tandem::control::Controller;
     if cycles == 0 {
         return Err("--cycles must be at least 1".into());
@@ -703,7 +752,7 @@ fn bench(robot: &str, obstacles: usize, cycles: usize, states: StatesArg) -> Res
     let set = state_set(states);
     let r = load_robot(robot)?;
     // The loop set: 4 s of a closed-loop run (2 s out, 2 s back).
-    let n_states = if set == StateSet::Loop { 400 } else { 256 };
+    let n_states = if set.is_loop() { 400 } else { 256 };
     let mut b = tandem::benchmark::cycle_bench(&r, obstacles, n_states, 42, set)?;
     let mut coordinated = coordinated_qp(&r, &b)?;
     // Warm-up.

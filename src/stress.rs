@@ -12,10 +12,31 @@
 //! pairs or the k closest) and acceleration limits, or the decomposition
 //! (unicycle platforms) — and ZOH or RK4 integration.
 //!
+//! # Families
+//!
+//! A campaign draws from one [`Family`] ([`CampaignOptions::family`],
+//! `tandem stress --family`):
+//!
+//! * [`Family::Mixed`] (the default): the runs above ([`draw_case`]);
+//! * [`Family::BoxFace`]: the robot's platform against large cuboids
+//!   ([`draw_box_face_case`]) — a table next to the base, a wall, a corner
+//!   (two walls at a right angle) or two tables with a gap a little wider
+//!   than the base (base width + 0.05–0.3 m) that the base is asked to drive
+//!   or turn through — placed around the base's start so that the base
+//!   starts near or inside the influence distance of a face, often turned
+//!   towards it; an EE target beyond the obstacles (a point or a line), a
+//!   task that turns the platform (the planner with a constant heading, or a
+//!   platform pose or heading, weight 100–1000), sometimes a posture task;
+//!   the QP (a soft task, sometimes a hard one; the active set, sometimes
+//!   Clarabel) with obstacle dampers (d_i 0.2–0.4 m, d_s 0.02–0.06 m, gain
+//!   0.5–1), often joint dampers, ZOH or RK4, runs of 4–6 s at dt = 0.01 s.
+//!   Whatever the platform's shape (box, cylinder, none), the draw tests the
+//!   one the robot has; the arm starts clear of the obstacles.
+//!
 //! # What is checked
 //!
-//! Every evaluation of the law (each RK4 stage too) whose status is `solved`
-//! or `feasible_uncertified` is checked against rows built here, independently of the QP's own
+//! Every evaluation of the law (each RK4 stage too) whose status is `solved`,
+//! `feasible_uncertified` or `distance_unproved` is checked against rows built here, independently of the QP's own
 //! assembly, from the definitions and the scenario's settings (tolerance
 //! [`ROW_TOLERANCE`] on rows normalised to unit norm):
 //!
@@ -35,9 +56,19 @@
 //! not report counts as `fallback_unreported`. Every command of every law is
 //! checked for finiteness (`non_finite_command`). After each step whose
 //! evaluations were all `solved`: `distance_after_step` (the distance fell
-//! below `d_s − 1e−3` although the step started at or above `d_s`) and
+//! below `d_s − 1e−3` although the step started at or above `d_s`, or
+//! along an unbroken stretch of such steps from one that did) and
 //! `joint_limits_after_step` (a joint left its limits although it started
-//! inside them), for QPs with the corresponding dampers.
+//! inside them), for QPs with the corresponding dampers. Over the whole
+//! run, for QPs with obstacle dampers: `distance_after_reached` (once the
+//! distance has been at or above `d_s` at some step, a later step whose
+//! evaluations were all `solved` ended below `d_s − 1e−3`, whatever the
+//! steps in between did — a creep through `distance_unproved` steps
+//! included; only a fallback that says its command breaks an obstacle row
+//! (`unmet: obstacles`) gives the distance up, until it reaches `d_s`
+//! again; a step already counted as `distance_after_step` is not counted
+//! again). A step with another status (`distance_unproved`,
+//! `feasible_uncertified`, a fallback) is not flagged itself.
 //!
 //! Runs are independent and run in parallel (rayon); a campaign can be split
 //! into shards ([`CampaignOptions::shard`]) whose reports
@@ -355,6 +386,417 @@ pub fn draw_case(robot: &StressRobot, seed: u64) -> Result<Case> {
     })
 }
 
+/// The platform's footprint in R' (its collision shape seen from above).
+struct Footprint {
+    /// Centre in R', m.
+    centre: nalgebra::Vector2<f64>,
+    /// Half extents along x', y' (the radius in both for a cylinder), m.
+    half: nalgebra::Vector2<f64>,
+    /// A disc (cylinder) rather than a rectangle.
+    round: bool,
+}
+
+impl Footprint {
+    fn of(r: &MobileManipulator) -> Self {
+        use crate::model::PlatformShape;
+        match r.collision().platform {
+            Some(PlatformShape::Box { half_extents, center }) => Footprint {
+                centre: center.xy(),
+                half: half_extents.xy(),
+                round: false,
+            },
+            Some(PlatformShape::Cylinder { radius, center, .. }) => Footprint {
+                centre: center.xy(),
+                half: nalgebra::Vector2::new(radius, radius),
+                round: true,
+            },
+            // No platform body: the arm meets the obstacles; lay them out
+            // as if around a disc of 0.3 m.
+            None => Footprint {
+                centre: nalgebra::Vector2::zeros(),
+                half: nalgebra::Vector2::new(0.3, 0.3),
+                round: true,
+            },
+        }
+    }
+
+    /// The footprint's extent along the world direction `n` (unit) at
+    /// heading θ, from its centre, m.
+    fn support(&self, theta: f64, n: nalgebra::Vector2<f64>) -> f64 {
+        if self.round {
+            return self.half.x;
+        }
+        let (s, c) = theta.sin_cos();
+        self.half.x * (n.x * c + n.y * s).abs() + self.half.y * (-n.x * s + n.y * c).abs()
+    }
+
+    /// The footprint's centre in the world for the platform at (x, y, θ).
+    fn world_centre(&self, x: f64, y: f64, theta: f64) -> nalgebra::Vector2<f64> {
+        let (s, c) = theta.sin_cos();
+        nalgebra::Vector2::new(
+            x + c * self.centre.x - s * self.centre.y,
+            y + s * self.centre.x + c * self.centre.y,
+        )
+    }
+}
+
+/// A cuboid standing on the floor (or centred on z = 0 for a planar
+/// robot), turned by `yaw` about z.
+struct Block {
+    name: &'static str,
+    half: [f64; 3],
+    centre: nalgebra::Vector2<f64>,
+    yaw: f64,
+    velocity: nalgebra::Vector2<f64>,
+}
+
+impl Block {
+    fn z(&self, planar: bool) -> f64 {
+        if planar { 0.0 } else { self.half[2] }
+    }
+
+    fn toml(&self, planar: bool) -> String {
+        format!(
+            "\n[[obstacles]]\nname = \"{}\"\nshape = \"cuboid\"\nhalf_extents = {}\nxyz = {}\nrpy = {}\nvelocity = {}\n",
+            self.name,
+            fmt_vec(&self.half),
+            fmt_vec(&[self.centre.x, self.centre.y, self.z(planar)]),
+            fmt_vec(&[0.0, 0.0, self.yaw]),
+            fmt_vec(&[self.velocity.x, self.velocity.y, 0.0]),
+        )
+    }
+
+    fn obstacle(&self, planar: bool) -> crate::collision::Obstacle {
+        let mut o = crate::collision::Obstacle::new(
+            self.name,
+            crate::collision::ObstacleShape::Cuboid {
+                half_extents: self.half,
+            },
+            crate::math::transform_from_xyz_rpy([self.centre.x, self.centre.y, self.z(planar)], [0.0, 0.0, self.yaw]),
+        );
+        o.velocity = nalgebra::Vector3::new(self.velocity.x, self.velocity.y, 0.0);
+        o
+    }
+}
+
+/// The unit vector at angle `a` in the plane.
+fn unit(a: f64) -> nalgebra::Vector2<f64> {
+    nalgebra::Vector2::new(a.cos(), a.sin())
+}
+
+/// How far a face starts from the footprint, m: often within the influence
+/// distance, sometimes already below d_s, sometimes beyond d_i.
+fn draw_clearance(rng: &mut SplitRng, d_s: f64, d_i: f64, described: &mut Vec<String>) -> f64 {
+    let u = rng.uniform(0.0, 1.0);
+    if u < 0.15 {
+        described.push("start below d_s".into());
+        rng.uniform(0.5 * d_s, d_s)
+    } else if u < 0.8 {
+        rng.uniform(d_s, d_i)
+    } else {
+        described.push("start beyond d_i".into());
+        rng.uniform(d_i, d_i + 0.3)
+    }
+}
+
+/// Draws run `seed` of the box-face family on a robot (deterministic; module
+/// docs, "Families"): the robot's platform, whatever its collision shape,
+/// next to a table, a wall, a corner or a gap between two tables, with an EE
+/// target beyond them and a task that turns the platform.
+pub fn draw_box_face_case(robot: &StressRobot, seed: u64) -> Result<Case> {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+    let r = &robot.robot;
+    let mut rng = SplitRng::new(seed ^ 0xB0C5_FACE_5EED_0001);
+    let planar = task_rows(r) == TaskRows::PlanarPosition;
+    let mobile = r.platform().posture_dim() == 3;
+    let foot = Footprint::of(r);
+    let ao = r.arm_offset();
+    let mut q = random_configuration(r, &mut rng);
+    let (x0, y0) = if mobile { (q[0], q[1]) } else { (0.0, 0.0) };
+    let d_i = rng.uniform(0.2, 0.4);
+    let d_s = rng.uniform(0.02, 0.06);
+    let xi = rng.uniform(0.5, 1.0);
+    let mut described: Vec<String> = Vec::new();
+    // The layout, around the face normal n (from the obstacle to the base).
+    let layout = *pick(&mut rng, &["table", "wall", "corner", "gap"]);
+    let phi = rng.uniform(-PI, PI);
+    let n = unit(phi);
+    let tangent = unit(phi + FRAC_PI_2);
+    let mut blocks: Vec<Block> = Vec::new();
+    let (theta, target_xy): (f64, nalgebra::Vector2<f64>);
+    // The headings the platform tasks turn towards, relative to θ0.
+    let turn = {
+        let a = rng.uniform(PI / 6.0, PI);
+        if rng.uniform(0.0, 1.0) < 0.5 { a } else { -a }
+    };
+    // Where a platform pose task with position rows drives O'.
+    let pose_goal: nalgebra::Vector2<f64>;
+    if layout == "gap" {
+        // Two tables either side of a passage along p = n rotated, gap =
+        // base width + 0.05–0.3 m; the base starts before the entrance.
+        let p = n;
+        let across = tangent;
+        let narrow_x = foot.half.x <= foot.half.y;
+        let aligned = phi + if narrow_x { FRAC_PI_2 } else { 0.0 };
+        let width = 2.0 * foot.half.x.min(foot.half.y);
+        let gap = width + rng.uniform(0.05, 0.3);
+        let h = rng.uniform(0.0, 1.0);
+        theta = if h < 0.6 {
+            described.push("aligned with the gap".into());
+            aligned + rng.uniform(-0.1, 0.1) + if rng.uniform(0.0, 1.0) < 0.2 { PI } else { 0.0 }
+        } else if h < 0.8 {
+            described.push("across the gap".into());
+            aligned + FRAC_PI_2 + rng.uniform(-0.1, 0.1)
+        } else {
+            described.push("random heading".into());
+            rng.uniform(-PI, PI)
+        };
+        let fc = foot.world_centre(x0, y0, theta);
+        let clearance = draw_clearance(&mut rng, d_s, d_i, &mut described);
+        let entrance = foot.support(theta, p) + clearance;
+        let a = rng.uniform(0.3, 0.6);
+        let height = rng.uniform(0.3, 0.6);
+        let offset = rng.uniform(-0.05, 0.05);
+        for (name, side) in [("table_a", 1.0), ("table_b", -1.0)] {
+            let b = rng.uniform(0.3, 0.6);
+            blocks.push(Block {
+                name,
+                half: [a, b, height],
+                centre: fc + (entrance + a) * p + (side * (gap / 2.0 + b) + offset) * across,
+                yaw: phi,
+                velocity: nalgebra::Vector2::zeros(),
+            });
+        }
+        let beyond = entrance + 2.0 * a;
+        target_xy = fc + (beyond + rng.uniform(0.3, 1.0)) * p + rng.uniform(-0.2, 0.2) * across;
+        let through =
+            nalgebra::Vector2::new(x0, y0) + (beyond + foot.half.x.max(foot.half.y) + rng.uniform(0.1, 0.6)) * p;
+        pose_goal = through;
+        described.push(format!("gap {:.2} m over base width {width:.2} m", gap));
+    } else {
+        // A face with normal n in front of, beside or at an angle to the
+        // base.
+        let h = rng.uniform(0.0, 1.0);
+        theta = if h < 0.35 {
+            described.push("facing the face".into());
+            phi + PI + rng.uniform(-0.15, 0.15)
+        } else if h < 0.55 {
+            described.push("side to the face".into());
+            phi + if rng.uniform(0.0, 1.0) < 0.5 {
+                FRAC_PI_2
+            } else {
+                -FRAC_PI_2
+            } + rng.uniform(-0.15, 0.15)
+        } else if h < 0.7 {
+            described.push("corner to the face".into());
+            phi + PI
+                + if rng.uniform(0.0, 1.0) < 0.5 {
+                    FRAC_PI_4
+                } else {
+                    -FRAC_PI_4
+                }
+        } else {
+            described.push("random heading".into());
+            rng.uniform(-PI, PI)
+        };
+        let fc = foot.world_centre(x0, y0, theta);
+        let clearance = draw_clearance(&mut rng, d_s, d_i, &mut described);
+        // The face line: points f with nᵀ(f − fc) = −(support + clearance).
+        let face = fc - (foot.support(theta, n) + clearance) * n;
+        let moving = rng.uniform(0.0, 1.0) < 0.1;
+        let velocity = if moving {
+            described.push("moving".into());
+            // Towards the base.
+            rng.uniform(0.02, 0.1) * n
+        } else {
+            nalgebra::Vector2::zeros()
+        };
+        match layout {
+            "table" => {
+                let half = [rng.uniform(0.3, 0.6), rng.uniform(0.3, 0.6), rng.uniform(0.3, 0.6)];
+                let lateral = rng.uniform(-0.8, 0.8) * half[1];
+                blocks.push(Block {
+                    name: "table",
+                    half,
+                    centre: face - half[0] * n + lateral * tangent,
+                    yaw: phi,
+                    velocity,
+                });
+                target_xy = face - (2.0 * half[0] + rng.uniform(0.1, 0.8)) * n + rng.uniform(-0.5, 0.5) * tangent;
+            }
+            "wall" => {
+                let half = [rng.uniform(0.04, 0.08), rng.uniform(1.2, 2.0), rng.uniform(0.4, 0.6)];
+                blocks.push(Block {
+                    name: "wall",
+                    half,
+                    centre: face - half[0] * n + rng.uniform(-0.5, 0.5) * tangent,
+                    yaw: phi,
+                    velocity,
+                });
+                target_xy = face - (2.0 * half[0] + rng.uniform(0.1, 0.8)) * n + rng.uniform(-0.5, 0.5) * tangent;
+            }
+            _ => {
+                // A second wall at a right angle, on either side.
+                let m = if rng.uniform(0.0, 1.0) < 0.5 { tangent } else { -tangent };
+                let mut second = Vec::new();
+                let clearance2 = draw_clearance(&mut rng, d_s, d_i, &mut second);
+                described.extend(second.into_iter().map(|s| format!("second wall: {s}")));
+                let corner = face - (foot.support(theta, m) + clearance2) * m;
+                let (t1, t2) = (rng.uniform(0.04, 0.08), rng.uniform(0.04, 0.08));
+                let (l1, l2) = (rng.uniform(1.2, 2.0), rng.uniform(1.2, 2.0));
+                let height = rng.uniform(0.4, 0.6);
+                // The base is on the +n side of wall a and the +m side of
+                // wall b (local x along their normals, long along local y):
+                // each runs from the corner (closed: they overlap there)
+                // past the base.
+                blocks.push(Block {
+                    name: "wall_a",
+                    half: [t1, l1, height],
+                    centre: corner - t1 * n + (l1 - 2.0 * t2) * m,
+                    yaw: phi,
+                    velocity,
+                });
+                let phi_m = m.y.atan2(m.x);
+                blocks.push(Block {
+                    name: "wall_b",
+                    half: [t2, l2, height],
+                    centre: corner - t2 * m + (l2 - 2.0 * t1) * n,
+                    yaw: phi_m,
+                    velocity: nalgebra::Vector2::zeros(),
+                });
+                target_xy = corner - rng.uniform(0.1, 0.6) * n - rng.uniform(0.1, 0.6) * m;
+            }
+        }
+        // A pose task with position rows drives the base into the face.
+        pose_goal = nalgebra::Vector2::new(x0, y0) - (clearance + rng.uniform(0.0, 0.3)) * n;
+    }
+    if mobile {
+        q[2] = crate::math::wrap_angle(theta);
+    }
+    described.insert(0, layout.to_string());
+    // A start whose arm keeps d_s + 1 cm from every obstacle and from the
+    // platform (the platform's own clearance is the one drawn): arm
+    // postures are drawn again until one does (at most 30 times).
+    let world_obstacles: Vec<_> = blocks.iter().map(|b| b.obstacle(planar)).collect();
+    let mut world = CollisionWorld::new(r, world_obstacles)?;
+    let mut kin = Kinematics::new(r);
+    for _ in 0..30 {
+        kin.update(&q)?;
+        world.update(&kin)?;
+        let bodies = world.bodies();
+        let arm_clear = world.reports().iter().all(|rep| {
+            let platform_vs_obstacle = bodies[rep.robot_body].body == crate::kinematics::Body::Platform
+                && matches!(rep.target, crate::collision::PairTarget::Obstacle(_));
+            platform_vs_obstacle || rep.distance >= d_s + 0.01
+        });
+        if arm_clear {
+            break;
+        }
+        let other = random_configuration(r, &mut rng);
+        q[ao..].copy_from_slice(&other[ao..]);
+    }
+    kin.update(&q)?;
+    let p0 = kin.ee_pose().translation.vector;
+    let target_z = if planar { 0.0 } else { rng.uniform(0.2, 1.3) };
+    let target = nalgebra::Vector3::new(target_xy.x, target_xy.y, target_z);
+    let task_kind = if planar { "planar_position" } else { "position" };
+    let gain = rng.uniform(0.5, 3.0);
+    let trajectory = if rng.uniform(0.0, 1.0) < 0.6 {
+        described.push("point".into());
+        format!(
+            "kind = \"constant\"\npoint = {}\n",
+            fmt_vec(&[target.x, target.y, target.z])
+        )
+    } else {
+        described.push("line".into());
+        let time_law = *pick(&mut rng, &["quintic", "linear"]);
+        format!(
+            "kind = \"line\"\nstart = {}\nend = {}\nduration = {:?}\ntime_law = \"{time_law}\"\n",
+            fmt_vec(&[p0.x, p0.y, if planar { 0.0 } else { p0.z }]),
+            fmt_vec(&[target.x, target.y, target.z]),
+            rng.uniform(1.0, 3.0),
+        )
+    };
+    let hard = rng.uniform(0.0, 1.0) < 0.1;
+    // Clarabel every cycle costs several times the active set: 8 % of the
+    // runs.
+    let backend = if rng.uniform(0.0, 1.0) < 0.08 {
+        "clarabel"
+    } else {
+        "active_set"
+    };
+    let mut summary = vec![
+        "qp".to_string(),
+        if hard { "hard" } else { "soft" }.to_string(),
+        backend.to_string(),
+        "box-face".to_string(),
+    ];
+    let mut controller = format!("kind = \"qp\"\ntask = \"{}\"\n", if hard { "hard" } else { "soft" });
+    if rng.uniform(0.0, 1.0) < 0.8 {
+        controller.push_str("[controller.joint_limits]\ninfluence = 0.2\nstopping = 0.02\ngain = 1.0\n");
+        summary.push("joint dampers".into());
+    }
+    controller.push_str(&format!(
+        "[controller.obstacle_dampers]\ninfluence = {d_i:?}\nstopping = {d_s:?}\ngain = {xi:?}\n"
+    ));
+    summary.push(format!("d_i {d_i:.3}, d_s {d_s:.3}, gain {xi:.2}"));
+    controller.push_str(&format!("[controller.solver]\nbackend = \"{backend}\"\n"));
+    // A task that turns the platform.
+    let theta0 = q.get(2).copied().filter(|_| mobile).unwrap_or(0.0);
+    let goal_heading = crate::math::wrap_angle(theta0 + turn);
+    let weight = rng.uniform(100.0, 1000.0);
+    if mobile {
+        if rng.uniform(0.0, 1.0) < 0.5 {
+            let rows = if rng.uniform(0.0, 1.0) < 0.7 { "pose" } else { "heading" };
+            let preferred = if rng.uniform(0.0, 1.0) < 0.6 {
+                q[ao..].to_vec()
+            } else {
+                random_configuration(r, &mut rng)[ao..].to_vec()
+            };
+            controller.push_str(&format!(
+                "[[controller.tasks]]\nkind = \"planner\"\nheading = {{ kind = \"constant\", angle = {goal_heading:?} }}\npreferred_arm = {}\nrows = \"{rows}\"\ngain = {:?}\nweight = {weight:?}\n",
+                fmt_vec(&preferred),
+                rng.uniform(1.0, 3.0),
+            ));
+            summary.push(format!("planner ({rows}) turning {turn:.2} rad"));
+        } else {
+            let rows = if rng.uniform(0.0, 1.0) < 0.7 { "heading" } else { "pose" };
+            controller.push_str(&format!(
+                "[[controller.tasks]]\nkind = \"platform_pose\"\npose = {}\nrows = \"{rows}\"\ngain = {:?}\nweight = {weight:?}\n",
+                fmt_vec(&[pose_goal.x, pose_goal.y, goal_heading]),
+                rng.uniform(1.0, 6.0),
+            ));
+            summary.push(format!("platform_pose ({rows}) turning {turn:.2} rad"));
+        }
+    }
+    if rng.uniform(0.0, 1.0) < 0.5 {
+        let posture = random_configuration(r, &mut rng)[ao..].to_vec();
+        controller.push_str(&format!(
+            "[[controller.tasks]]\nkind = \"posture\"\ntarget = {}\ngain = 1.0\nweight = 1.0\n",
+            fmt_vec(&posture)
+        ));
+        summary.push("posture".into());
+    }
+    // RK4 evaluates the law four times a step: 30 % of the runs.
+    let integrator = if rng.uniform(0.0, 1.0) < 0.3 { "rk4" } else { "zoh" };
+    let sim_duration = rng.uniform(4.0, 6.0);
+    summary.push(integrator.into());
+    summary.extend(described);
+    let robot_line = toml::to_string(&toml::Table::from_iter([("robot".to_string(), robot.value.clone())]))
+        .map_err(|e| Error::param("robot", e.to_string()))?;
+    let obstacles: String = blocks.iter().map(|b| b.toml(planar)).collect();
+    let description = summary.join(", ");
+    let scenario = format!(
+        "name = \"stress-box-face-{seed}\"\ndescription = \"{description}\"\n{robot_line}\n[initial]\nq = {}\n\n[task]\nkind = \"{task_kind}\"\ngain = {gain:?}\n\n[trajectory]\n{trajectory}\n[controller]\n{controller}\n[simulation]\ndt = 0.01\nduration = {sim_duration:?}\nintegrator = \"{integrator}\"\n{obstacles}",
+        fmt_vec(&q),
+    );
+    Ok(Case {
+        seed,
+        description,
+        scenario,
+    })
+}
+
 /// A violation found in a run.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Violation {
@@ -418,9 +860,13 @@ struct Checked<'a> {
     /// Every pair within the influence distance had a row at the step's
     /// first evaluation (false when rows are capped and more pairs are near).
     step_covered: Option<bool>,
-    /// Per committed step: were all its evaluations `solved`, and were all
-    /// near pairs rows?
-    certified_steps: Vec<(bool, bool)>,
+    /// A fallback of the step in progress said its command breaks an
+    /// obstacle row.
+    step_gave_up: bool,
+    /// Per committed step: were all its evaluations `solved`, were all
+    /// near pairs rows, and did a fallback of the step say it breaks an
+    /// obstacle row?
+    certified_steps: Vec<(bool, bool, bool)>,
     evaluations: usize,
     found: Vec<(String, f64, f64, String)>,
     last: Option<Command>,
@@ -556,8 +1002,9 @@ impl Controller for Checked<'_> {
         }
         let broken = self.check(q, target, t, &cmd)?;
         match cmd.status {
-            // `feasible_uncertified` promises the rows too (not optimality).
-            ControlStatus::Solved | ControlStatus::Feasible => {
+            // `feasible_uncertified` and `distance_unproved` promise the
+            // rows too (not optimality, not the distance after the step).
+            ControlStatus::Solved | ControlStatus::Feasible | ControlStatus::DistanceUnproved { .. } => {
                 for (kind, v) in broken {
                     self.report(kind, v, t, status);
                 }
@@ -580,6 +1027,11 @@ impl Controller for Checked<'_> {
         if cmd.status != ControlStatus::Solved {
             self.step_certified = false;
         }
+        if let ControlStatus::FellBack { unmet, .. } = &cmd.status
+            && unmet.obstacles
+        {
+            self.step_gave_up = true;
+        }
         Ok(self.last.insert(cmd))
     }
 
@@ -599,9 +1051,13 @@ impl Controller for Checked<'_> {
 
     fn commit(&mut self, u: &[f64]) {
         self.u_prev.copy_from_slice(u);
-        self.certified_steps
-            .push((self.step_certified, self.step_covered.take().unwrap_or(true)));
+        self.certified_steps.push((
+            self.step_certified,
+            self.step_covered.take().unwrap_or(true),
+            self.step_gave_up,
+        ));
         self.step_certified = true;
+        self.step_gave_up = false;
         self.inner.commit(u);
     }
 
@@ -716,6 +1172,7 @@ pub fn check_run(
         wheel: vec![0.0; r.platform().wheels().len()],
         step_certified: true,
         step_covered: None,
+        step_gave_up: false,
         certified_steps: Vec::new(),
         evaluations: 0,
         found: Vec::new(),
@@ -748,18 +1205,26 @@ pub fn check_run(
     // "protected" from a step at which the distance (joint margin) is at or
     // above d_s (0) on, for as long as every step is certified (and, with
     // capped rows, every near pair has a row); a protected run must never go
-    // below d_s − 1e−3 (−1e−6), however slowly it creeps there.
+    // below d_s − 1e−3 (−1e−6), however slowly it creeps there. Once the
+    // distance has reached d_s, no certified step may end below d_s − 1e−3
+    // (`distance_after_reached`), whatever the steps between did — unless
+    // one of them was a fallback that said it breaks an obstacle row: the
+    // distance then has to reach d_s again.
     if let Some(s) = &qp {
         let (mut dist_protected, mut joint_protected) = (false, false);
+        let mut reached = false;
         for (k, w) in out.rows.windows(2).enumerate() {
-            let Some(&(certified, covered)) = checked.certified_steps.get(k) else {
+            let Some(&(certified, covered, gave_up)) = checked.certified_steps.get(k) else {
                 continue;
             };
             if let (Some(o), Some(d0), Some(d1)) = (&s.obstacles, w[0].min_distance, w[1].min_distance) {
+                reached = !gave_up && (reached || d0 >= o.stopping);
                 dist_protected = certified && covered && (dist_protected || d0 >= o.stopping);
                 if dist_protected && d1 < o.stopping - DISTANCE_TOLERANCE {
                     checked.report("distance_after_step", o.stopping - d1, w[1].t, w[0].status);
                     dist_protected = false;
+                } else if reached && certified && d1 < o.stopping - DISTANCE_TOLERANCE {
+                    checked.report("distance_after_reached", o.stopping - d1, w[1].t, w[0].status);
                 }
             }
             if s.joint_limits.is_some()
@@ -792,8 +1257,39 @@ pub fn check_run(
     Ok(result)
 }
 
+/// Which situations a campaign draws (module docs, "Families").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Family {
+    /// Random starts, targets, obstacles and laws ([`draw_case`]).
+    #[default]
+    Mixed,
+    /// The platform against large cuboids — a table, a wall, a corner, two
+    /// tables with a gap — under tasks that turn it
+    /// ([`draw_box_face_case`]).
+    BoxFace,
+}
+
+impl Family {
+    /// The name of the family (`mixed`, `box-face`), as `--family` takes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Family::Mixed => "mixed",
+            Family::BoxFace => "box-face",
+        }
+    }
+
+    /// Draws run `seed` of this family on a robot (deterministic).
+    pub fn draw(self, robot: &StressRobot, seed: u64) -> Result<Case> {
+        match self {
+            Family::Mixed => draw_case(robot, seed),
+            Family::BoxFace => draw_box_face_case(robot, seed),
+        }
+    }
+}
+
 /// How a campaign is run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CampaignOptions {
     /// Number of runs in the whole campaign (all shards).
     pub runs: usize,
@@ -804,6 +1300,12 @@ pub struct CampaignOptions {
     /// Worker threads (0: all cores; at most the number of runs and 4 per
     /// core).
     pub jobs: usize,
+    /// What the runs draw (default [`Family::Mixed`]).
+    pub family: Family,
+    /// Caps every run's simulated time, s (`None`: the drawn one). A capped
+    /// run is the first part of the uncapped one: `--replay` of its seed
+    /// shows the same steps, and more.
+    pub max_duration: Option<f64>,
 }
 
 impl Default for CampaignOptions {
@@ -813,8 +1315,36 @@ impl Default for CampaignOptions {
             seed: 1,
             shard: (0, 1),
             jobs: 0,
+            family: Family::Mixed,
+            max_duration: None,
         }
     }
+}
+
+/// The case with its simulated time capped at `max` s (see
+/// [`CampaignOptions::max_duration`]).
+fn capped(mut case: Case, max: f64) -> Result<Case> {
+    let head = "\n[simulation]\ndt = ";
+    let at = case
+        .scenario
+        .find(head)
+        .ok_or_else(|| Error::param("max_duration", "the case has no [simulation] table"))?;
+    let rest = &case.scenario[at + head.len()..];
+    let line = rest
+        .find("\nduration = ")
+        .map(|i| at + head.len() + i + 1)
+        .ok_or_else(|| Error::param("max_duration", "the case's [simulation] has no duration"))?;
+    let end = case.scenario[line..]
+        .find('\n')
+        .map_or(case.scenario.len(), |i| line + i);
+    let drawn: f64 = case.scenario[line + "duration = ".len()..end]
+        .trim()
+        .parse()
+        .map_err(|_| Error::param("max_duration", "the case's duration is not a number"))?;
+    if drawn > max {
+        case.scenario.replace_range(line..end, &format!("duration = {max:?}"));
+    }
+    Ok(case)
 }
 
 /// Violations kept per kind in a report (the worst ones).
@@ -825,6 +1355,10 @@ pub const WORST_KEPT: usize = 5;
 pub struct StressReport {
     /// Robots of the runs.
     pub robots: Vec<String>,
+    /// Families of the runs ([`Family::name`]; empty in reports written
+    /// before families existed, whose runs are `mixed`).
+    #[serde(default)]
+    pub families: Vec<String>,
     /// Campaign seed(s).
     pub seeds: Vec<u64>,
     /// Shards included, as `k/n`.
@@ -909,14 +1443,21 @@ impl StressReport {
     }
 
     /// Combines shard reports (of the same or of different campaigns). The
-    /// same shard of the same campaign (robot, seed, `k/n`) twice is an
+    /// same shard of the same campaign (robot, family, seed, `k/n`) twice is an
     /// error: its runs would count twice.
     pub fn merge(reports: impl IntoIterator<Item = StressReport>) -> Result<StressReport> {
         let mut out = StressReport::default();
-        let mut seen: Vec<(Vec<String>, Vec<u64>, String)> = Vec::new();
+        /// Robots, families, seeds and `k/n` of a shard.
+        type Shard = (Vec<String>, Vec<String>, Vec<u64>, String);
+        let mut seen: Vec<Shard> = Vec::new();
         for r in reports {
+            let families = if r.families.is_empty() {
+                vec![Family::Mixed.name().to_string()]
+            } else {
+                r.families.clone()
+            };
             for shard in &r.shards {
-                let key = (r.robots.clone(), r.seeds.clone(), shard.clone());
+                let key = (r.robots.clone(), families.clone(), r.seeds.clone(), shard.clone());
                 if seen.contains(&key) {
                     return Err(Error::param(
                         "--merge",
@@ -932,6 +1473,11 @@ impl StressReport {
             for x in r.robots {
                 if !out.robots.contains(&x) {
                     out.robots.push(x);
+                }
+            }
+            for x in families {
+                if !out.families.contains(&x) {
+                    out.families.push(x);
                 }
             }
             for s in r.seeds {
@@ -979,8 +1525,13 @@ impl StressReport {
     /// A plain-text table of the report.
     pub fn table(&self) -> String {
         let mut s = String::new();
+        let families = if self.families.is_empty() {
+            Family::Mixed.name().to_string()
+        } else {
+            self.families.join(", ")
+        };
         s.push_str(&format!(
-            "robots {}, {} runs, {} cycles ({} evaluations), shards {}\n",
+            "robots {}, family {families}, {} runs, {} cycles ({} evaluations), shards {}\n",
             self.robots.join(", "),
             self.runs,
             self.cycles,
@@ -1000,7 +1551,11 @@ impl StressReport {
             s.push_str(&format!("  {k:<32}{v:>8}\n"));
         }
         if !self.worst.is_empty() {
-            s.push_str("\nworst cases (replay with --replay SEED)\n");
+            let family = match self.families.as_slice() {
+                [f] if f != Family::Mixed.name() => format!("--family {f} "),
+                _ => String::new(),
+            };
+            s.push_str(&format!("\nworst cases (replay with {family}--replay SEED)\n"));
             for v in &self.worst {
                 s.push_str(&format!(
                     "  {:<24} {:>10.3e}  seed {:<20} t = {:.2} s  {}  [{}: {}]\n",
@@ -1035,13 +1590,26 @@ pub fn run_campaign(robot: &StressRobot, opts: &CampaignOptions) -> Result<Stres
     if n == 0 || k >= n {
         return Err(Error::param("--shard", format!("need K/N with 0 ≤ K < N, got {k}/{n}")));
     }
+    if let Some(max) = opts.max_duration
+        && !(max.is_finite() && max > 0.0)
+    {
+        return Err(Error::param(
+            "max_duration",
+            format!("must be positive and finite, got {max}"),
+        ));
+    }
     let indices: Vec<usize> = (0..opts.runs).filter(|i| i % n == k).collect();
     let work = || -> Vec<(u64, RunResult)> {
         indices
             .par_iter()
             .map(|&i| {
                 let seed = run_seed(opts.seed, i);
-                let result = match draw_case(robot, seed) {
+                let drawn = opts.family.draw(robot, seed);
+                let drawn = match opts.max_duration {
+                    Some(max) => drawn.and_then(|c| capped(c, max)),
+                    None => drawn,
+                };
+                let result = match drawn {
                     Ok(case) => run_case(robot, &case),
                     Err(e) => RunResult {
                         build_error: Some(e.to_string()),
@@ -1066,6 +1634,7 @@ pub fn run_campaign(robot: &StressRobot, opts: &CampaignOptions) -> Result<Stres
     };
     let mut report = StressReport {
         robots: vec![robot.label.clone()],
+        families: vec![opts.family.name().to_string()],
         seeds: vec![opts.seed],
         shards: vec![format!("{k}/{n}")],
         ..Default::default()
@@ -1076,10 +1645,21 @@ pub fn run_campaign(robot: &StressRobot, opts: &CampaignOptions) -> Result<Stres
     Ok(report)
 }
 
-/// Runs one case again and returns its scenario and logged rows (for
-/// `--replay`, which writes them as a run folder).
+/// Runs one case of the [`Family::Mixed`] family again and returns its
+/// scenario and logged rows (for `--replay`, which writes them as a run
+/// folder).
 pub fn replay(robot: &StressRobot, seed: u64) -> Result<(Case, Scenario, RunResult, Vec<LogRow>)> {
-    let case = draw_case(robot, seed)?;
+    replay_family(robot, Family::Mixed, seed)
+}
+
+/// Runs one case of a family again and returns its scenario and logged
+/// rows (`tandem stress --family … --replay SEED`).
+pub fn replay_family(
+    robot: &StressRobot,
+    family: Family,
+    seed: u64,
+) -> Result<(Case, Scenario, RunResult, Vec<LogRow>)> {
+    let case = family.draw(robot, seed)?;
     let scenario = case_scenario(&case)?;
     let mut rows = Vec::new();
     let result = run_checked(robot, &case, Some(&mut rows))?;
