@@ -562,7 +562,7 @@ impl ArmSpec {
     pub fn build(&self, base_dir: &Path) -> Result<SerialArm> {
         let mut arm = self.build_chain(base_dir)?;
         if let Some(a) = &self.qdd_max {
-            if let Some(i) = a.iter().position(|v| !(*v > 0.0)) {
+            if let Some(i) = a.iter().position(|v| v.is_nan() || *v <= 0.0) {
                 return Err(Error::param(
                     format!("arm.qdd_max[{i}]"),
                     format!("must be positive (inf = none), got {}", a[i]),

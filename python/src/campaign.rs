@@ -683,6 +683,7 @@ fn stress<'py>(
             seed,
             shard,
             jobs,
+            ..Default::default()
         };
         let report = tandem::stress::run_campaign(&robot, &opts)?;
         if let Some(dir) = &out {

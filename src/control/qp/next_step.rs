@@ -249,8 +249,10 @@ impl QpController {
     }
 
     /// The check of the cycle's command (module docs): keeps `status`, or
-    /// re-solves with prediction rows, or reports the command unproved. For
-    /// a fallback it only marks the distance unmet.
+    /// re-solves with prediction rows, or reports the command unproved. A
+    /// fallback QP that keeps every damper row (`fallback_soft_task`,
+    /// `fallback_no_acceleration_limit`) is corrected the same way; any
+    /// other fallback, and one that stays short, lists `distance` unmet.
     pub(super) fn check_next_step(&mut self, status: ControlStatus) -> Result<ControlStatus> {
         let (Some(check), Some(o)) = (self.settings.next_step, self.settings.obstacles) else {
             return Ok(status);
@@ -260,25 +262,47 @@ impl QpController {
         }
         let mut worst = self.predict(check, o)?;
         self.next.as_mut().expect("checked").rounds = 0;
-        if worst <= 0.0 {
-            return Ok(status);
-        }
-        match status {
-            ControlStatus::Solved | ControlStatus::Feasible => {}
+        // A pair already nearer than d_s − state tolerance: the robot is not
+        // keeping its distance at this state, whatever the command.
+        let deficit = self.tr.world.reports().iter().fold(f64::NEG_INFINITY, |m, r| {
+            m.max(o.stopping - check.state_tolerance - r.distance)
+        });
+        let unproved = |status: ControlStatus, shortfall: f64| match status {
             ControlStatus::FellBack {
                 fallback,
                 reason,
                 mut unmet,
             } => {
                 unmet.distance = true;
-                return Ok(ControlStatus::FellBack {
+                ControlStatus::FellBack {
                     fallback,
                     reason,
                     unmet,
-                });
+                }
             }
-            other => return Ok(other),
+            ControlStatus::Solved | ControlStatus::Feasible => ControlStatus::DistanceUnproved { shortfall },
+            other => other,
+        };
+        if worst <= 0.0 {
+            return Ok(if deficit > 0.0 {
+                unproved(status, deficit)
+            } else {
+                status
+            });
         }
+        let selection = match status {
+            ControlStatus::Solved
+            | ControlStatus::Feasible
+            | ControlStatus::FellBack {
+                fallback: Fallback::SoftTask,
+                ..
+            } => Selection::All,
+            ControlStatus::FellBack {
+                fallback: Fallback::NoAccelerationLimit,
+                ..
+            } => Selection::NoAcceleration,
+            other => return Ok(unproved(other, worst)),
+        };
         {
             let ns = self.next.as_mut().expect("checked");
             ns.u.copy_from_slice(&self.cmd.u);
@@ -293,33 +317,43 @@ impl QpController {
         for round in 0..check.rounds {
             self.add_prediction_rows(check)?;
             self.next.as_mut().expect("checked").rounds = round + 1;
-            let mut attempt = self.attempt(soft, Selection::All);
+            let mut attempt = self.attempt(soft, selection);
             if !attempt.answered() && self.settings.solver.backend == Backend::Clarabel {
                 // A correction row next to the obstacle row of the same
                 // corner is nearly parallel to it: the interior point may
                 // miss the certificate where the active-set method, which
                 // handles such degenerate rows, finds the minimiser.
                 self.settings.solver.backend = Backend::ActiveSet;
-                attempt = self.attempt(soft, Selection::All);
+                attempt = self.attempt(soft, selection);
                 self.settings.solver.backend = Backend::Clarabel;
             }
-            let status = match attempt {
-                Attempt::Certified => {
+            let corrected = match (attempt, status) {
+                (Attempt::Failed(_), _) => {
+                    answered = false;
+                    break;
+                }
+                (Attempt::Certified, ControlStatus::Solved | ControlStatus::Feasible) => {
                     if self.settings.priorities == Priorities::Strict && !self.tasks.is_empty() {
                         self.second_level(Selection::All);
                     }
                     ControlStatus::Solved
                 }
-                Attempt::Feasible => ControlStatus::Feasible,
-                Attempt::Failed(_) => {
-                    answered = false;
-                    break;
-                }
+                (Attempt::Feasible, ControlStatus::Solved | ControlStatus::Feasible) => ControlStatus::Feasible,
+                (_, ControlStatus::FellBack { fallback, reason, .. }) => ControlStatus::FellBack {
+                    fallback,
+                    reason,
+                    unmet: self.unmet(),
+                },
+                (_, other) => other,
             };
             answered = true;
             worst = self.predict(check, o)?;
             if worst <= 0.0 {
-                return Ok(status);
+                return Ok(if deficit > 0.0 {
+                    unproved(corrected, deficit)
+                } else {
+                    corrected
+                });
             }
         }
         if !answered {
@@ -335,7 +369,7 @@ impl QpController {
             self.clear_prediction_rows();
             worst = self.predict(check, o)?;
         }
-        Ok(ControlStatus::DistanceUnproved { shortfall: worst })
+        Ok(unproved(status, worst.max(deficit)))
     }
 
     /// The least predicted margin `d⁺ − min(d_s − tol, d)` over the pairs

@@ -145,7 +145,10 @@ pub struct ObstacleDamper {
 /// predicted witness becomes a row (linearised at the command, in one of
 /// the [`PREDICTION_ROWS`]) and the QP is solved again, at most `rounds`
 /// times; a command that still fails is reported as
-/// [`crate::control::ControlStatus::DistanceUnproved`].
+/// [`crate::control::ControlStatus::DistanceUnproved`]. So is a command
+/// from a state where a pair is already nearer than `d_s −
+/// state_tolerance` (pushed in by a moving obstacle, or started there):
+/// the robot does not keep its distance there, whatever the command.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NextStepCheck {
     /// Control period dt, s (> 0).
@@ -156,6 +159,10 @@ pub struct NextStepCheck {
     /// Re-solves with corrected rows before the command is reported
     /// unproved (default [`NextStepCheck::DEFAULT_ROUNDS`]).
     pub rounds: usize,
+    /// A state with a pair nearer than `d_s − state_tolerance` does not keep
+    /// its distance: no command from it is `solved` (m, ≥ 0; default
+    /// [`NextStepCheck::DEFAULT_STATE_TOLERANCE`]).
+    pub state_tolerance: f64,
 }
 
 impl NextStepCheck {
@@ -163,6 +170,8 @@ impl NextStepCheck {
     pub const DEFAULT_TOLERANCE: f64 = 1e-4;
     /// Three re-solves.
     pub const DEFAULT_ROUNDS: usize = 3;
+    /// 1 mm.
+    pub const DEFAULT_STATE_TOLERANCE: f64 = 1e-3;
 
     /// The check for a control period (s), with the default tolerance and
     /// rounds.
@@ -171,6 +180,7 @@ impl NextStepCheck {
             period,
             tolerance: Self::DEFAULT_TOLERANCE,
             rounds: Self::DEFAULT_ROUNDS,
+            state_tolerance: Self::DEFAULT_STATE_TOLERANCE,
         }
     }
 }
@@ -391,6 +401,12 @@ impl QpSettings {
         }
         if let Some(n) = &self.next_step {
             pos("controller.next_step.period (simulation.dt)", n.period)?;
+            if !(n.state_tolerance.is_finite() && n.state_tolerance >= 0.0) {
+                return Err(Error::param(
+                    "controller.next_step.state_tolerance",
+                    format!("must be ≥ 0 and finite, got {}", n.state_tolerance),
+                ));
+            }
             if !(n.tolerance.is_finite() && n.tolerance >= 0.0) {
                 return Err(Error::param(
                     "controller.next_step.tolerance",
