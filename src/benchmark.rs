@@ -19,7 +19,7 @@
 //!   velocity bounds bind in almost every state), obstacles on a ring of
 //!   0.8–2 m around the origin, penetration allowed.
 //! * **box_face** — as loop, but against two cuboid tables (0.8 × 1.0 m)
-//!   placed by the platform at the nominal configuration, one 0.08 m ahead
+//!   placed by the platform at the nominal configuration, one 0.17 m ahead
 //!   of it and turned by 0.2 rad, one 0.1 m beside it, and a reference that
 //!   moves the EE 1.5 m towards the nearer and back: a box platform face to
 //!   face with a table, the manifold rows and the next-step check at work
@@ -307,8 +307,9 @@ pub fn cycle_bench(
         }
         StateSet::BoxFace => {
             // Two tables by the platform at the nominal configuration: one
-            // 0.08 m ahead of it, face to face but turned by 0.2 rad, one
-            // 0.1 m beside it.
+            // 0.17 m ahead of it, face to face but turned by 0.2 rad (its
+            // near corner about 0.07 m from the platform), one 0.1 m beside
+            // it.
             let nominal = random_configuration(robot, &mut rng);
             kin.update(&nominal)?;
             let p = *kin.platform_pose();
@@ -329,7 +330,7 @@ pub fn cycle_bench(
                 )
             };
             let obstacles = vec![
-                table("table_ahead", hx + 0.08 + 0.4, 0.0, 0.2),
+                table("table_ahead", hx + 0.17 + 0.4, 0.0, 0.2),
                 table("table_beside", 0.0, hy + 0.1 + 0.5, 0.0),
             ];
             (nominal, obstacles, Vec::new())
