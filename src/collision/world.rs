@@ -1063,41 +1063,10 @@ impl CollisionWorld {
         if self.n_reports == self.reports.len() {
             self.reports.push(blank_report(self.n_eta));
         }
-        let rep = &mut self.reports[self.n_reports];
         self.n_reports += 1;
-        if rep.row.len() != self.n_eta {
-            rep.row.resize(self.n_eta, 0.0);
-        }
-        rep.robot_body = robot_body;
-        rep.target = target;
-        rep.element = element;
-        let Some(x) = exact else {
-            // Beyond MAX_QUERY_DISTANCE (only reported with an infinite cutoff).
-            rep.distance = MAX_QUERY_DISTANCE;
-            rep.point_robot = Vector3::zeros();
-            rep.point_other = Vector3::zeros();
-            rep.normal = Vector3::z();
-            rep.row.iter_mut().for_each(|v| *v = 0.0);
-            rep.offset = 0.0;
-            return Ok(());
-        };
-        let n = x.normal;
-        rep.distance = x.distance;
-        rep.normal = n;
-        rep.point_robot = x.point_robot;
-        rep.point_other = x.point_other;
-        rep.offset = -n.dot(&v_o);
-        kin.point_jacobian_into(self.bodies[robot_body].body, &x.point_robot, &mut self.jp_a)?;
-        for (j, r) in rep.row.iter_mut().enumerate() {
-            *r = n.dot(&self.jp_a.column(j).into_owned());
-        }
-        if let Some(bb) = other_body {
-            kin.point_jacobian_into(self.bodies[bb].body, &x.point_other, &mut self.jp_b)?;
-            for (j, r) in rep.row.iter_mut().enumerate() {
-                *r -= n.dot(&self.jp_b.column(j).into_owned());
-            }
-        }
-        Ok(())
+        let rep = &mut self.reports[self.n_reports - 1];
+        let parts = (&self.bodies[..], &mut self.jp_a, &mut self.jp_b);
+        write_report(rep, kin, parts, (robot_body, target, element), exact, other_body, v_o)
     }
 
     /// Appends a feature (reusing a buffer): a manifold point of a pair
@@ -1110,37 +1079,31 @@ impl CollisionWorld {
         target: PairTarget,
         element: usize,
         f: &FeaturePoint,
-        n: Vector3<f64>,
+        normal: Vector3<f64>,
         other_body: Option<usize>,
         v_o: Vector3<f64>,
     ) -> Result<()> {
         if self.n_features == self.features.len() {
             self.features.push(blank_report(self.n_eta));
         }
-        let rep = &mut self.features[self.n_features];
         self.n_features += 1;
-        if rep.row.len() != self.n_eta {
-            rep.row.resize(self.n_eta, 0.0);
-        }
-        rep.robot_body = robot_body;
-        rep.target = target;
-        rep.element = element;
-        rep.distance = f.distance;
-        rep.normal = n;
-        rep.point_robot = from_vec(f.point_robot);
-        rep.point_other = from_vec(f.point_other);
-        rep.offset = -n.dot(&v_o);
-        kin.point_jacobian_into(self.bodies[robot_body].body, &rep.point_robot, &mut self.jp_a)?;
-        for (j, r) in rep.row.iter_mut().enumerate() {
-            *r = n.dot(&self.jp_a.column(j).into_owned());
-        }
-        if let Some(bb) = other_body {
-            kin.point_jacobian_into(self.bodies[bb].body, &rep.point_other, &mut self.jp_b)?;
-            for (j, r) in rep.row.iter_mut().enumerate() {
-                *r -= n.dot(&self.jp_b.column(j).into_owned());
-            }
-        }
-        Ok(())
+        let rep = &mut self.features[self.n_features - 1];
+        let exact = Exact {
+            distance: f.distance,
+            normal,
+            point_robot: from_vec(f.point_robot),
+            point_other: from_vec(f.point_other),
+        };
+        let parts = (&self.bodies[..], &mut self.jp_a, &mut self.jp_b);
+        write_report(
+            rep,
+            kin,
+            parts,
+            (robot_body, target, element),
+            Some(exact),
+            other_body,
+            v_o,
+        )
     }
 
     fn name_error(&self, e: Error, b: usize, other: String) -> Error {
@@ -1411,6 +1374,54 @@ fn closest(n: usize, distance: impl Fn(usize) -> f64, out: &mut [usize]) -> usiz
         filled = (filled + 1).min(k);
     }
     filled
+}
+
+/// Writes a pair's report: its key, the exact query's distance, witnesses
+/// and normal, and the rate row `nᵀ(J̄_pt,robot − J̄_pt,other)` with the
+/// offset `−nᵀ v_o` (a zero row beyond [`MAX_QUERY_DISTANCE`]).
+fn write_report(
+    rep: &mut DistanceReport,
+    kin: &Kinematics,
+    (bodies, jp_a, jp_b): (&[RobotShape], &mut Matrix3xX<f64>, &mut Matrix3xX<f64>),
+    (robot_body, target, element): (usize, PairTarget, usize),
+    exact: Option<Exact>,
+    other_body: Option<usize>,
+    v_o: Vector3<f64>,
+) -> Result<()> {
+    let n_eta = jp_a.ncols();
+    if rep.row.len() != n_eta {
+        rep.row.resize(n_eta, 0.0);
+    }
+    rep.robot_body = robot_body;
+    rep.target = target;
+    rep.element = element;
+    let Some(x) = exact else {
+        // Beyond MAX_QUERY_DISTANCE (only reported with an infinite cutoff).
+        rep.distance = MAX_QUERY_DISTANCE;
+        rep.point_robot = Vector3::zeros();
+        rep.point_other = Vector3::zeros();
+        rep.normal = Vector3::z();
+        rep.row.iter_mut().for_each(|v| *v = 0.0);
+        rep.offset = 0.0;
+        return Ok(());
+    };
+    let n = x.normal;
+    rep.distance = x.distance;
+    rep.normal = n;
+    rep.point_robot = x.point_robot;
+    rep.point_other = x.point_other;
+    rep.offset = -n.dot(&v_o);
+    kin.point_jacobian_into(bodies[robot_body].body, &x.point_robot, jp_a)?;
+    for (j, r) in rep.row.iter_mut().enumerate() {
+        *r = n.dot(&jp_a.column(j).into_owned());
+    }
+    if let Some(bb) = other_body {
+        kin.point_jacobian_into(bodies[bb].body, &x.point_other, jp_b)?;
+        for (j, r) in rep.row.iter_mut().enumerate() {
+            *r -= n.dot(&jp_b.column(j).into_owned());
+        }
+    }
+    Ok(())
 }
 
 /// A report buffer before its first use.

@@ -401,17 +401,13 @@ impl QpSettings {
         }
         if let Some(n) = &self.next_step {
             pos("controller.next_step.period (simulation.dt)", n.period)?;
-            if !(n.state_tolerance.is_finite() && n.state_tolerance >= 0.0) {
-                return Err(Error::param(
-                    "controller.next_step.state_tolerance",
-                    format!("must be ≥ 0 and finite, got {}", n.state_tolerance),
-                ));
-            }
-            if !(n.tolerance.is_finite() && n.tolerance >= 0.0) {
-                return Err(Error::param(
-                    "controller.next_step.tolerance",
-                    format!("must be ≥ 0 and finite, got {}", n.tolerance),
-                ));
+            for (name, v) in [("tolerance", n.tolerance), ("state_tolerance", n.state_tolerance)] {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(Error::param(
+                        format!("controller.next_step.{name}"),
+                        format!("must be ≥ 0 and finite, got {v}"),
+                    ));
+                }
             }
         }
         let st = &self.stuck;
