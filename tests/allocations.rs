@@ -142,6 +142,9 @@ fn qp_control_cycle_allocations() {
     assert!(per_solve <= 2, "a bare Clarabel solve allocates {per_solve} times");
     let dir = problems_dir().join("..");
     let q2 = Scenario::from_file(dir.join("qp_q2_obstacle.toml")).unwrap();
+    // A box platform face to face with a table: manifold rows and the
+    // next-step check's re-solves in many cycles.
+    let box_face = Scenario::from_file(dir.join("distance/box_face_frankie.toml")).unwrap();
     // The saturated hard task (its hard QP is infeasible most of the run),
     // with an acceleration limit.
     let mut saturated = inline_scenario(HARD_SATURATED);
@@ -179,6 +182,14 @@ fn qp_control_cycle_allocations() {
         ("Q2, active set", &q2, Backend::ActiveSet, 1, None, false),
         ("Q2, Clarabel", &q2, Backend::Clarabel, 1, None, false),
         ("Q2, active set, 4 stages", &q2, Backend::ActiveSet, 4, None, false),
+        (
+            "box face, active set, 4 stages",
+            &box_face,
+            Backend::ActiveSet,
+            4,
+            None,
+            false,
+        ),
         (
             "hard saturated, active set, 4 stages",
             &saturated,
