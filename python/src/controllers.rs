@@ -108,7 +108,8 @@ impl Shared {
 ///   a handle with ``set_pose``, ``set_velocity`` and ``remove``.
 ///
 /// A cycle's outcome is ``Command.status`` (``exact``, ``damped``,
-/// ``solved``, ``feasible_uncertified``, ``fallback_*``, ``safe_stop``);
+/// ``solved``, ``feasible_uncertified``, ``distance_unproved``,
+/// ``fallback_*``, ``safe_stop``);
 /// misuse (wrong shapes, NaN in q or in the target) raises
 /// ``tandem.ValidationError``. A controller is not meant to be stepped from
 /// two threads at once; each thread should build its own.
@@ -1509,7 +1510,9 @@ impl Certificate {
 ///
 /// ``status`` is ``exact`` or ``damped`` (pseudo-inverse law), ``solved``
 /// (QP, certified), ``feasible_uncertified`` (QP: every row holds,
-/// optimality unproved), ``fallback_soft_task``,
+/// optimality unproved), ``distance_unproved`` (QP: every row holds, but
+/// the next-step check could not prove the distance after the step),
+/// ``fallback_soft_task``,
 /// ``fallback_no_acceleration_limit``, ``fallback_relaxed_dampers``,
 /// ``fallback_box_only``, ``fallback_damped_pinv``, ``fallback_safe_stop``
 /// (the QP fell back; ``fallback_reason`` says why and ``unmet`` which row
