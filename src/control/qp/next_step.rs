@@ -32,6 +32,11 @@
 //! one forward kinematics and one exact query per checked pair; a round
 //! adds a QP solve.
 //!
+//! The fallback QPs that keep every damper row (soft task, no acceleration
+//! limit) are corrected the same way. A state with a pair already nearer
+//! than `d_s − state_tolerance` gives no `solved` command: the robot does
+//! not keep its distance there, whatever the command.
+//!
 //! Which pairs are checked: a pair whose distance now exceeds `d_s` by more
 //! than what its two sides can cover in the step cannot end below `d_s`.
 //! The bound is the largest travel of any point of any robot body between
